@@ -1,0 +1,37 @@
+"""bookshelf_env: the BookPlace world — instances, physics, the verifier and the Gymnasium env.
+
+Importing this package registers ``BookPlace-v0``; ``gym.make("bookshelf_env:BookPlace-v0")``
+imports it for you.
+"""
+
+import gymnasium as gym
+
+from bookshelf_env.env import BookPlaceEnv, action_to_placement, placement_to_action
+from bookshelf_env.generator import GenerationError, GeneratorConfig, sample_instance
+from bookshelf_env.geometry import Book, Shelf
+from bookshelf_env.instance import Instance
+from bookshelf_env.physics import PhysicsConfig
+from bookshelf_env.verify import Tolerances, Verdict, Violation, verify
+
+ENV_ID = "BookPlace-v0"
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="bookshelf_env.env:BookPlaceEnv")
+
+__all__ = [
+    "ENV_ID",
+    "Book",
+    "BookPlaceEnv",
+    "GenerationError",
+    "GeneratorConfig",
+    "Instance",
+    "PhysicsConfig",
+    "Shelf",
+    "Tolerances",
+    "Verdict",
+    "Violation",
+    "action_to_placement",
+    "placement_to_action",
+    "sample_instance",
+    "verify",
+]

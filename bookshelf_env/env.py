@@ -1,0 +1,200 @@
+"""BookPlace-v0: insert one book into a shelf of N books, moving the others as little as possible."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from bookshelf_env.generator import GeneratorConfig, sample_instance
+from bookshelf_env.geometry import Shelf
+from bookshelf_env.instance import Instance
+from bookshelf_env.render import render_scene
+from bookshelf_env.verify import Tolerances, Verdict, verify
+
+FAILURE_REWARD = -2.0  # any failed placement; every success earns more (at least -1)
+
+
+def placement_to_action(placement: np.ndarray, shelf: Shelf) -> np.ndarray:
+    """Flat float32 action in [-1, 1] for an (N+1, 3) placement.
+
+    x ∈ [-W/2, W/2] maps to [-1, 1], y ∈ [0, H] to [-1, 1], θ ∈ [-π/2, π/2] to [-1, 1];
+    values outside those ranges map outside [-1, 1] (the env clips them).
+    """
+    p = np.asarray(placement, dtype=float).reshape(-1, 3)
+    scaled = np.column_stack(
+        [p[:, 0] / (shelf.width / 2), p[:, 1] / (shelf.height / 2) - 1.0, p[:, 2] / (np.pi / 2)]
+    )
+    return scaled.ravel().astype(np.float32)
+
+
+def action_to_placement(action: np.ndarray, shelf: Shelf, n_books: int) -> np.ndarray:
+    """Inverse of :func:`placement_to_action`: an (N+1, 3) float64 placement."""
+    a = np.asarray(action, dtype=float)
+    if a.size != 3 * (n_books + 1):
+        raise ValueError(
+            f"an action for N = {n_books} stored books has {3 * (n_books + 1)} entries "
+            f"((N+1) books × x, y, θ), got shape {a.shape}"
+        )
+    a = a.reshape(-1, 3)
+    return np.column_stack(
+        [a[:, 0] * (shelf.width / 2), (a[:, 1] + 1.0) * (shelf.height / 2), a[:, 2] * (np.pi / 2)]
+    )
+
+
+class BookPlaceEnv(gym.Env):
+    """Place a book on a shelf that already holds N books, keeping every book stable.
+
+    ## Description
+    A 2-D shelf holds N books (N = 3 by default) that settled under gravity in pymunk: upright,
+    lying on a side or leaning on a neighbour or a wall. A robot holds one more book. The agent
+    proposes, in one step, the poses of all N + 1 books. The placement is judged by
+    ``bookshelf_env.verify``: exact geometry (no overlap, inside the shelf, on the floor, right
+    side up) and a pymunk stability test. Instances come from the paper's generator: settle N + 1
+    random books, take the most upright one out, settle the rest (Lin, Fernandez, Hong, 2024).
+
+    ## Action Space
+    ``Box(-1, 1, (3(N+1),), float32)``: for each book (stored books left to right, then the book in
+    hand) x, y, θ scaled to [-1, 1] (see :func:`placement_to_action`). Out-of-range actions are
+    clipped to the box; ``info["clipped"]`` says so.
+
+    ## Observation Space
+    ``Box((5N+2,), float32)``, Θ:
+
+    | index | meaning | unit | range |
+    |---|---|---|---|
+    | 5i | x-centre of stored book i | px | [-W_s/2, W_s/2] |
+    | 5i+1 | y-centre of stored book i | px | [0, H_s] |
+    | 5i+2 | angle of stored book i (CCW, 0 upright) | rad | [-π/2, π/2] |
+    | 5i+3 | height of stored book i | px | height range |
+    | 5i+4 | width of stored book i | px | width range |
+    | 5N | height of the book in hand | px | height range |
+    | 5N+1 | width of the book in hand | px | width range |
+
+    The shelf (176 × 110 px for N = 3) is fixed by the config, not observed.
+
+    ## Rewards
+    A successful placement earns ``-cost / (N (W_s² + H_s²))`` in [-1, 0], where cost is the squared
+    displacement of the stored books' centres in px². A failed one earns ``FAILURE_REWARD`` (-2), as
+    does a non-finite action.
+
+    ## Starting State
+    A fresh instance from ``sample_instance(self.np_random, generator_config)``, or the instance
+    passed as ``options={"instance": Instance | dict}``.
+
+    ## Episode End
+    Every episode is one step: ``terminated=True``, ``truncated=False``. ``info`` holds the
+    ``Verdict`` (``None`` for a non-finite action, with ``info["invalid_action"]`` saying why).
+
+    ## Arguments
+    ``gym.make("BookPlace-v0", n_books=3, generator_config=None, tolerances=None,
+    render_mode=None)``; ``render_mode="rgb_array"`` draws the scene, marking overlaps in red and
+    books moved by physics in magenta. Vector envs: pass ``vector_kwargs={"autoreset_mode":
+    gym.vector.AutoresetMode.SAME_STEP}`` to ``gym.make_vec`` or every other step is wasted.
+
+    ## Version History
+    * v0: the paper's generator and settings, verify tolerances as in ``Tolerances()``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        n_books: int = 3,
+        generator_config: GeneratorConfig | None = None,
+        tolerances: Tolerances | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if generator_config is None:
+            generator_config = GeneratorConfig(n_books=n_books)
+        elif generator_config.n_books != n_books:
+            raise ValueError(
+                f"n_books={n_books} disagrees with generator_config.n_books={generator_config.n_books}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.n_books = n_books
+        self.generator_config = generator_config
+        self.tolerances = tolerances or Tolerances()
+        self.render_mode = render_mode
+        self.shelf = generator_config.resolved_shelf
+        (w_lo, w_hi), (h_lo, h_hi) = generator_config.width_range, generator_config.height_range
+        book_lo = [-self.shelf.width / 2, 0.0, -np.pi / 2, h_lo, w_lo]
+        book_hi = [self.shelf.width / 2, self.shelf.height, np.pi / 2, h_hi, w_hi]
+        low = np.array(book_lo * n_books + [h_lo, w_lo], dtype=np.float32)
+        high = np.array(book_hi * n_books + [h_hi, w_hi], dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (3 * (n_books + 1),), dtype=np.float32)
+        self.instance: Instance | None = None
+        self._placement: np.ndarray | None = None
+        self._verdict: Verdict | None = None
+        self._done = True
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options`` accepts only ``"instance"`` (an Instance or its dict)."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"instance"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; accepted: ['instance']")
+        if "instance" in options:
+            instance = options["instance"]
+            if isinstance(instance, dict):
+                instance = Instance.from_dict(instance)
+            if not isinstance(instance, Instance):
+                raise TypeError(
+                    f"options['instance'] must be an Instance or its dict, got {type(instance)!r}"
+                )
+            if instance.n_books != self.n_books or instance.shelf != self.shelf:
+                raise ValueError(
+                    f"the instance has N = {instance.n_books} on a {instance.shelf} shelf; this env "
+                    f"has N = {self.n_books} on {self.shelf}"
+                )
+        else:
+            instance = sample_instance(self.np_random, self.generator_config)
+        obs = instance.theta.astype(np.float32)
+        if not self.observation_space.contains(obs):
+            raise ValueError(f"the instance's Θ {obs.tolist()} lies outside the observation space")
+        self.instance, self._placement, self._verdict, self._done = instance, None, None, False
+        return obs, {"instance": instance}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Judge one placement of all books; the episode then ends."""
+        if self.instance is None or self._done:
+            raise RuntimeError(
+                "call reset() before step(): every BookPlace episode is one step long"
+            )
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(
+                f"action must have shape {self.action_space.shape} (N+1 books × x, y, θ in [-1, 1]), "
+                f"got {a.shape}"
+            )
+        self._done = True
+        obs = self.instance.theta.astype(np.float32)
+        info: dict[str, Any] = {"instance": self.instance, "clipped": False}
+        if not np.all(np.isfinite(a)):
+            info.update(verdict=None, invalid_action="the action has NaN or infinite entries")
+            return obs, float(FAILURE_REWARD), True, False, info
+        clipped = np.clip(a, -1.0, 1.0)
+        info["clipped"] = bool(np.any(clipped != a))
+        placement = action_to_placement(clipped, self.shelf, self.n_books)
+        verdict = verify(self.instance, placement, self.tolerances)
+        self._placement, self._verdict = placement, verdict
+        info.update(verdict=verdict, placement=placement)
+        scale = self.n_books * (self.shelf.width**2 + self.shelf.height**2)
+        reward = -verdict.cost / scale if verdict.success else FAILURE_REWARD
+        return obs, float(reward), True, False, info
+
+    def render(self) -> np.ndarray | None:
+        """The current scene as an RGB array (``render_mode="rgb_array"``), else None."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        if self.instance is None:
+            raise RuntimeError("call reset() before render()")
+        return render_scene(self.instance, self._placement, self._verdict)

@@ -1,0 +1,179 @@
+"""Always-feasible instances by the paper's recipe: settle N+1 books, take the most upright out.
+
+Recipe (formulation.md §2): drop N+1 random books into the shelf from a random walk of starting
+poses and let them settle; record that scene; remove the most upright book (it becomes the book in
+hand); settle the rest again; reject samples that break a rule. Every rule is per draw, so each
+accepted instance is an independent draw from one fixed distribution.
+
+The paper caps "all straight" samples (every stored book within 0.05 rad of upright) at 10 % of a
+run with a counter, which makes a draw depend on the draws before it. Here the cap is an acceptance
+probability for all-straight draws, ``straight_accept_probability``, set from the measured natural
+share of all-straight draws so that their expected share of accepted instances is the paper's
+10 % (or the natural share, where that is already lower).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bookshelf_env.geometry import Book, Shelf, outside_distance, vertices, wrap_angle
+from bookshelf_env.instance import Instance
+from bookshelf_env.physics import PhysicsConfig, ShelfWorld, settle
+
+
+class GenerationError(RuntimeError):
+    """No acceptable instance within the attempt budget."""
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Parameters of the instance distribution; the defaults are the paper's."""
+
+    n_books: int = 3  # N stored books (N + 1 are simulated)
+    shelf: Shelf | None = None  # None: width (max_width + 4)·(N + 1), height max_height + 20
+    width_range: tuple[int, int] = (10, 40)  # px, integer, inclusive
+    height_range: tuple[int, int] = (50, 90)  # px, integer, inclusive
+    max_tilt: float = 1.2  # rad, starting tilt uniform in [-max_tilt, max_tilt]
+    y_jitter: int = 20  # px, random-walk step of the starting heights
+    max_removed_tilt: float = 0.2  # rad, the removed book must be this upright
+    straight_tilt: float = 0.05  # rad, "straight" threshold for the all-straight rule
+    straight_accept_probability: float = 1.0  # see the module docstring (measured: cap not binding)
+    settle_time: float = 5.0  # s of simulated time per settle
+    ke_threshold: float = 5e-25  # pymunk kinetic energy below which a book is at rest
+    rest_frames: int = 3  # frames (cumulative) with every book at rest
+    inside_tolerance: float = 1.0  # px a settled vertex may lie outside the shelf
+    max_attempts: int = 1000  # draws per sample_instance call before GenerationError
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_books, int) or not 1 <= self.n_books <= 8:
+            raise ValueError(
+                f"GeneratorConfig.n_books must be an int in 1..8, got {self.n_books!r}"
+            )
+        for name in ("width_range", "height_range"):
+            lo, hi = getattr(self, name)
+            if not (0 < lo <= hi):
+                raise ValueError(
+                    f"GeneratorConfig.{name} must satisfy 0 < lo <= hi, got {(lo, hi)}"
+                )
+        if not 0.0 <= self.straight_accept_probability <= 1.0:
+            raise ValueError(
+                "GeneratorConfig.straight_accept_probability must be in [0, 1], got "
+                f"{self.straight_accept_probability!r}"
+            )
+        for name in (
+            "max_tilt",
+            "max_removed_tilt",
+            "straight_tilt",
+            "settle_time",
+            "ke_threshold",
+        ):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"GeneratorConfig.{name} must be positive, got {value!r}")
+        if self.max_attempts < 1 or self.rest_frames < 1:
+            raise ValueError("GeneratorConfig.max_attempts and rest_frames must be >= 1")
+        shelf = self.resolved_shelf
+        if (self.n_books + 1) * self.width_range[1] > shelf.width or self.height_range[
+            1
+        ] > shelf.height:
+            raise ValueError(
+                f"shelf {shelf.width}x{shelf.height} px cannot hold {self.n_books + 1} upright books "
+                f"of up to {self.width_range[1]}x{self.height_range[1]} px: instances would not all "
+                "be feasible"
+            )
+
+    @property
+    def resolved_shelf(self) -> Shelf:
+        """The shelf, derived from the size ranges when not given (176 x 110 px for N = 3)."""
+        if self.shelf is not None:
+            return self.shelf
+        return Shelf(
+            width=float((self.width_range[1] + 4) * (self.n_books + 1)),
+            height=float(self.height_range[1] + 20),
+        )
+
+
+def _starting_scene(rng: np.random.Generator, cfg: GeneratorConfig, shelf: Shelf):
+    """Sizes (B, 2) and starting poses (B, 3) of B = N + 1 books, the paper's random walk."""
+    n = cfg.n_books + 1
+    # Paper, screen frame: x advances by a gap s ~ randint(5, W_s/n - 6) plus W/4 either side
+    # (the code's half width divided by two); y is a random walk from H_s/3 below the top.
+    max_gap = int(shelf.width / n - 1.5 * 4)
+    sizes = np.empty((n, 2))
+    poses = np.empty((n, 3))
+    rel_x, rel_y = 0.0, shelf.height / 3
+    for k in range(n):
+        w = int(rng.integers(cfg.width_range[0], cfg.width_range[1] + 1))
+        h = int(rng.integers(cfg.height_range[0], cfg.height_range[1] + 1))
+        x_screen = rel_x + int(rng.integers(5, max_gap + 1)) + w / 4
+        y_screen = rel_y + int(rng.integers(-cfg.y_jitter, cfg.y_jitter + 1))
+        tilt = rng.uniform(-cfg.max_tilt, cfg.max_tilt)
+        rel_x, rel_y = x_screen + w / 4, y_screen
+        sizes[k] = (w, h)
+        # Screen frame (y down, origin top-left, 7 px of segment + corner radius) to ours.
+        poses[k] = (x_screen - shelf.width / 2, shelf.height - y_screen - 7.0, -tilt)
+    return sizes, poses
+
+
+def _settled(shelf: Shelf, sizes: np.ndarray, poses: np.ndarray, cfg: GeneratorConfig):
+    """Settle a scene; return its wrapped final poses, or None if it breaks a rule."""
+    world = ShelfWorld(shelf, sizes, poses, cfg.physics)
+    result = settle(world, cfg.settle_time, cfg.ke_threshold, cfg.rest_frames)
+    if not result.settled or not world.on_floor().all():
+        return None
+    final = result.poses.copy()
+    final[:, 2] = wrap_angle(final[:, 2])
+    if outside_distance(vertices(sizes, final), shelf) > cfg.inside_tolerance:
+        return None
+    return final
+
+
+def try_sample(rng: np.random.Generator, cfg: GeneratorConfig) -> Instance | None:
+    """One draw of the recipe: an Instance, or None when a rejection rule fires."""
+    shelf = cfg.resolved_shelf
+    sizes, start = _starting_scene(rng, cfg, shelf)
+    before = _settled(shelf, sizes, start, cfg)
+    if before is None:
+        return None
+    removed = int(np.argmin(np.abs(before[:, 2])))
+    if abs(before[removed, 2]) > cfg.max_removed_tilt:
+        return None
+    keep = [k for k in range(len(sizes)) if k != removed]
+    after = _settled(shelf, sizes[keep], before[keep], cfg)
+    if after is None:
+        return None
+    # The straight-rule coin is tossed on every draw that reaches here, so draws stay i.i.d.
+    coin = rng.random()
+    if np.all(np.abs(after[:, 2]) <= cfg.straight_tilt) and coin >= cfg.straight_accept_probability:
+        return None
+    order = np.argsort(after[:, 0], kind="stable")  # stored books indexed left to right
+    stored_sizes = sizes[keep][order]
+    before_placement = np.vstack([before[keep][order], before[removed]])
+    return Instance(
+        shelf=shelf,
+        stored=tuple(Book(float(w), float(h)) for w, h in stored_sizes),
+        stored_poses=after[order],
+        in_hand=Book(float(sizes[removed, 0]), float(sizes[removed, 1])),
+        before_placement=before_placement,
+    )
+
+
+def sample_instance(rng: np.random.Generator, config: GeneratorConfig | None = None) -> Instance:
+    """Draw one always-feasible instance; the same generator state gives the same instance.
+
+    Raises:
+        GenerationError: no draw passed the rejection rules within ``config.max_attempts``.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(
+            f"sample_instance needs a numpy Generator (np.random.default_rng(seed)), got {type(rng)!r}"
+        )
+    cfg = config or GeneratorConfig()
+    for _ in range(cfg.max_attempts):
+        instance = try_sample(rng, cfg)
+        if instance is not None:
+            return instance
+    raise GenerationError(f"no acceptable instance in {cfg.max_attempts} draws with {cfg}")

@@ -1,0 +1,207 @@
+"""The one judge of success: exact geometry plus a pymunk stability test.
+
+A placement is an (N+1, 3) array of poses (x, y, θ): the N stored books in index order, then the
+book in hand. It succeeds when it is
+
+- feasible: no two books overlap, every vertex is inside the shelf, every book touches the floor
+  and stands right side up (cos θ ≥ 0, the model's constraint D), all within ``Tolerances``; and
+- stable: left alone in a fresh pymunk world for ``settle_time`` s, no book moves or turns by more
+  than the tolerances, and every book still touches the floor.
+
+Solvers never decide success; their own claim is reported beside this verdict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bookshelf_env.geometry import floor_gap, outside_distance, penetration_depth, vertices
+from bookshelf_env.instance import Instance
+from bookshelf_env.physics import PhysicsConfig, StabilityReport, stability_report
+
+# Beyond this distance from the shelf a pose is not simulated: it is plainly infeasible, and
+# huge coordinates only make the physics meaningless.
+_SIMULATION_LIMIT_PX = 1e4
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """How exact "exact" is. Defaults are measured, see BENCHMARKS.md.
+
+    The corner rounding of the physics shapes (1 px, cut into the rectangle) lets a settled
+    leaning book's nominal corner sit up to 0.41 px inside a neighbour or below the floor, and
+    pymunk lets contacts sink by its collision slop (0.1 px): 1 px covers both, a 3 px overlap does
+    not pass. Floor contact uses the model's δ = 1.5 px. The motion limits sit well above what a
+    settled scene does when rebuilt (well under 0.5 px) and well below a book tipping over.
+    """
+
+    overlap_px: float = 1.0  # largest allowed penetration depth between two books
+    outside_px: float = 1.0  # how far a vertex may lie outside the shelf
+    floor_gap_px: float = 1.5  # a book's lowest vertex may be this far above the floor
+    upright_cos: float = -1e-9  # cos θ must be at least this (θ within [-π/2, π/2])
+    max_displacement_px: float = 2.0  # centre motion allowed during the stability test
+    max_rotation_rad: float = 0.05  # rotation allowed during the stability test
+    settle_time: float = 1.0  # s simulated in the stability test
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "overlap_px",
+            "outside_px",
+            "floor_gap_px",
+            "max_displacement_px",
+            "max_rotation_rad",
+            "settle_time",
+        ):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"Tolerances.{name} must be >= 0 and finite, got {value!r}")
+        if not -1.0 <= self.upright_cos <= 1.0:
+            raise ValueError(f"Tolerances.upright_cos must be in [-1, 1], got {self.upright_cos!r}")
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken rule: ``kind`` names it, ``books`` are the indices, ``amount`` says how badly.
+
+    Kinds: ``overlap`` (penetration depth, px, for a pair), ``outside_shelf`` (px beyond the
+    shelf), ``not_on_floor`` (px above the floor), ``upside_down`` (cos θ), ``moved_by_physics``
+    (px of centre motion), ``turned_by_physics`` (rad), ``fell_off_floor`` (lost floor contact in
+    the stability test; amount 1). Books are numbered 0..N-1 stored, N the book in hand.
+    """
+
+    kind: str
+    books: tuple[int, ...]
+    amount: float
+
+    def __str__(self) -> str:
+        return f"{self.kind}{list(self.books)}={self.amount:.3g}"
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The verdict on one placement."""
+
+    success: bool  # feasible and stable
+    feasible: bool  # exact geometry within tolerances
+    stable: bool  # the stability test passed (False if it was not run)
+    objective: float  # the paper's f, constant dropped (formulation.md §4), px²; inf if overflowed
+    cost: float  # true squared displacement of the stored books' centres, px²; inf if overflowed
+    violations: tuple[Violation, ...]
+    stability: StabilityReport | None  # None when the placement was too far off to simulate
+
+    def kinds(self) -> set[str]:
+        """The kinds of violation present."""
+        return {v.kind for v in self.violations}
+
+
+def check_placement(instance: Instance, placement: np.ndarray) -> np.ndarray:
+    """Validate a placement's shape and values; return it as float64 (N+1, 3).
+
+    Raises:
+        ValueError: wrong shape, or a NaN or infinite entry.
+    """
+    arr = np.asarray(placement, dtype=float)
+    expected = (instance.n_books + 1, 3)
+    if arr.shape != expected:
+        raise ValueError(
+            f"a placement must have shape {expected} (rows: {instance.n_books} stored books, then "
+            f"the in-hand book; columns x px, y px, θ rad), got {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr)).tolist()
+        raise ValueError(f"a placement must be finite; non-finite entries at (row, col) {bad}")
+    return arr
+
+
+def objective(instance: Instance, placement: np.ndarray) -> float:
+    """The paper's f: Σ_i x_i² - 2 c_x x_i + y_i² - 2 c_y y_i + cos²θ_i - 2 cos θ0_i cos θ_i."""
+    stored = np.asarray(placement, dtype=float)[: instance.n_books]
+    target = instance.stored_poses
+    pos = np.sum(stored[:, :2] ** 2 - 2 * target[:, :2] * stored[:, :2])
+    c = np.cos(stored[:, 2])
+    return float(pos + np.sum(c**2 - 2 * np.cos(target[:, 2]) * c))
+
+
+def displacement_cost(instance: Instance, placement: np.ndarray) -> float:
+    """Σ_i ||p_i - c_i||² over the stored books, px²."""
+    stored = np.asarray(placement, dtype=float)[: instance.n_books, :2]
+    return float(np.sum((stored - instance.stored_poses[:, :2]) ** 2))
+
+
+def _geometry_violations(
+    instance: Instance, placement: np.ndarray, tol: Tolerances
+) -> list[Violation]:
+    verts = vertices(instance.sizes, placement)
+    found: list[Violation] = []
+    n = len(placement)
+    near = np.abs(placement[:, :2]).max(axis=1) <= _SIMULATION_LIMIT_PX
+    for i in range(n):
+        for k in range(i + 1, n):
+            if not (near[i] and near[k]):
+                continue  # a book that far off is outside the shelf, and said so below
+            depth = penetration_depth(verts[i], verts[k])
+            if depth > tol.overlap_px:
+                found.append(Violation("overlap", (i, k), depth))
+    for i in range(n):
+        beyond = outside_distance(verts[i], instance.shelf)
+        if beyond > tol.outside_px:
+            found.append(Violation("outside_shelf", (i,), beyond))
+        gap = floor_gap(verts[i])
+        if gap > tol.floor_gap_px:
+            found.append(Violation("not_on_floor", (i,), gap))
+        cos = float(np.cos(placement[i, 2]))
+        if cos < tol.upright_cos:
+            found.append(Violation("upside_down", (i,), cos))
+    return found
+
+
+def _stability_violations(report: StabilityReport, tol: Tolerances) -> list[Violation]:
+    found: list[Violation] = []
+    for i, (d, r, on) in enumerate(
+        zip(report.displacement, report.rotation, report.on_floor, strict=True)
+    ):
+        if d > tol.max_displacement_px:
+            found.append(Violation("moved_by_physics", (i,), float(d)))
+        if r > tol.max_rotation_rad:
+            found.append(Violation("turned_by_physics", (i,), float(r)))
+        if not on:
+            found.append(Violation("fell_off_floor", (i,), 1.0))
+    return found
+
+
+def verify(
+    instance: Instance, placement: np.ndarray, tolerances: Tolerances | None = None
+) -> Verdict:
+    """Judge a placement of all N+1 books; see the module docstring for the rules.
+
+    Raises:
+        ValueError: the placement has the wrong shape or a non-finite entry.
+    """
+    tol = tolerances or Tolerances()
+    arr = check_placement(instance, placement)
+    violations = _geometry_violations(instance, arr, tol)
+    report = None
+    if np.abs(arr[:, :2]).max() <= _SIMULATION_LIMIT_PX:
+        report = stability_report(instance.shelf, instance.sizes, arr, tol.physics, tol.settle_time)
+        motion = _stability_violations(report, tol)
+        violations.extend(motion)
+        stable = not motion
+    else:
+        stable = False
+    feasible = not any(
+        v.kind in ("overlap", "outside_shelf", "not_on_floor", "upside_down") for v in violations
+    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        f, cost = objective(instance, arr), displacement_cost(instance, arr)
+    return Verdict(
+        success=feasible and stable,
+        feasible=feasible,
+        stable=stable,
+        objective=f if np.isfinite(f) else np.inf,
+        cost=cost if np.isfinite(cost) else np.inf,
+        violations=tuple(violations),
+        stability=report,
+    )

@@ -1,0 +1,70 @@
+"""The constructive baseline: a placement built by rule, with no optimisation.
+
+1. Gap: leave every stored book where it is and stand the book in hand upright in the free gap
+   (between the stored books' horizontal extents, or between a book and a wall) that fits it,
+   choosing the widest such gap and centring the book in it. Cost 0.
+2. Otherwise, stand every book upright side by side, in the stored books' left-to-right order
+   with the book in hand inserted where it moves the stored books least, spreading the spare
+   width evenly between books and walls. N + 1 books of at most 40 px fit a 176 px shelf, so this
+   always exists for generated instances: it is the proof that every instance is feasible, and the
+   floor row of every table.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bookshelf_env.geometry import vertices
+from bookshelf_env.instance import Instance
+
+GAP_CLEARANCE_PX = 1.0  # free space kept on each side of a book put in a gap
+
+
+def gap_placement(instance: Instance, clearance: float = GAP_CLEARANCE_PX) -> np.ndarray | None:
+    """Stored books unmoved, the book in hand upright in the widest fitting gap; None if none fits."""
+    sizes = instance.sizes
+    verts = vertices(sizes[:-1], instance.stored_poses)
+    spans = sorted((float(v[:, 0].min()), float(v[:, 0].max())) for v in verts)
+    # Free intervals: from each right edge (or the left wall) to the next left edge (or the wall).
+    best: tuple[float, float] | None = None
+    reach = instance.shelf.left
+    for lo, hi in [*spans, (instance.shelf.right, instance.shelf.right)]:
+        if lo - reach >= sizes[-1, 0] + 2 * clearance and (
+            best is None or lo - reach > best[1] - best[0]
+        ):
+            best = (reach, lo)
+        reach = max(reach, hi)
+    if best is None:
+        return None
+    w, h = sizes[-1]
+    x = (best[0] + best[1]) / 2
+    return np.vstack([instance.stored_poses, [x, h / 2, 0.0]])
+
+
+def upright_placement(instance: Instance) -> np.ndarray | None:
+    """Every book upright side by side, evenly spaced; None if their widths exceed the shelf."""
+    n = instance.n_books
+    widths, heights = instance.sizes[:, 0], instance.sizes[:, 1]
+    spare = instance.shelf.width - widths.sum()
+    if spare < 0 or heights.max() > instance.shelf.height:
+        return None
+    gap = spare / (n + 2)
+    order_stored = np.argsort(instance.stored_poses[:, 0], kind="stable")
+    best, best_cost = None, np.inf
+    for slot in range(n + 1):
+        order = [*order_stored[:slot], n, *order_stored[slot:]]
+        placement = np.zeros((n + 1, 3))
+        x = instance.shelf.left + gap
+        for book in order:
+            placement[book] = (x + widths[book] / 2, heights[book] / 2, 0.0)
+            x += widths[book] + gap
+        cost = float(np.sum((placement[:n, :2] - instance.stored_poses[:, :2]) ** 2))
+        if cost < best_cost:
+            best, best_cost = placement, cost
+    return best
+
+
+def constructive_placement(instance: Instance) -> np.ndarray | None:
+    """The gap placement when one exists, else all upright side by side."""
+    placement = gap_placement(instance)
+    return placement if placement is not None else upright_placement(instance)

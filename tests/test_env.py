@@ -1,0 +1,121 @@
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import bookshelf_env
+from bookshelf_env import placement_to_action
+from bookshelf_env.env import FAILURE_REWARD, action_to_placement
+from solvers.constructive import constructive_placement
+
+
+def test_gymnasium_check_env_passes_without_warnings():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("BookPlace-v0", render_mode="rgb_array").unwrapped)
+
+
+def test_stable_baselines3_check_env_passes_without_warnings():
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_checker.check_env(gym.make("BookPlace-v0"), warn=True)
+
+
+def test_the_env_is_reachable_by_module_path():
+    env = gym.make("bookshelf_env:BookPlace-v0")
+    assert env.observation_space.shape == (17,)
+    assert env.action_space.shape == (12,)
+
+
+def test_two_envs_with_the_same_seed_agree_step_by_step():
+    a, b = gym.make("BookPlace-v0"), gym.make("BookPlace-v0")
+    for seed in (0, 1):
+        oa, ia = a.reset(seed=seed)
+        ob, ib = b.reset(seed=seed)
+        np.testing.assert_array_equal(oa, ob)
+        action = placement_to_action(constructive_placement(ia["instance"]), ia["instance"].shelf)
+        ra, rb = a.step(action)[1], b.step(action)[1]
+        assert ra == rb
+
+
+def test_reset_accepts_an_instance_and_rejects_unknown_options(instances):
+    env = gym.make("BookPlace-v0")
+    obs, info = env.reset(options={"instance": instances[3].to_dict()})
+    np.testing.assert_allclose(obs, instances[3].theta.astype(np.float32))
+    assert info["instance"] == instances[3]
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"instnace": instances[3]})
+
+
+def test_success_pays_the_scaled_cost_and_failure_the_penalty(instances):
+    env = gym.make("BookPlace-v0")
+    inst = instances[5]
+    env.reset(options={"instance": inst})
+    _, reward, terminated, truncated, info = env.step(
+        placement_to_action(constructive_placement(inst), inst.shelf)
+    )
+    assert terminated and not truncated and info["verdict"].success
+    assert -1.0 <= reward <= 0.0
+    env.reset(options={"instance": inst})
+    _, reward, *_, info = env.step(np.zeros(12, dtype=np.float32))  # all books at one spot
+    assert reward == FAILURE_REWARD and not info["verdict"].success
+    assert "overlap" in info["verdict"].kinds()
+
+
+def test_step_before_reset_and_twice_are_errors():
+    env = bookshelf_env.BookPlaceEnv()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(12, dtype=np.float32))
+    env.reset(seed=0)
+    env.step(np.zeros(12, dtype=np.float32))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(12, dtype=np.float32))
+
+
+def test_a_wrongly_shaped_action_is_a_clear_error():
+    env = bookshelf_env.BookPlaceEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(9, dtype=np.float32))
+
+
+def test_action_and_placement_round_trip(instances):
+    inst = instances[0]
+    action = placement_to_action(inst.before_placement, inst.shelf)
+    assert action.dtype == np.float32 and np.all(np.abs(action) <= 1)
+    np.testing.assert_allclose(
+        action_to_placement(action, inst.shelf, 3), inst.before_placement, atol=1e-4
+    )
+
+
+def test_render_marks_overlaps_and_moved_books(instances):
+    env = gym.make("BookPlace-v0", render_mode="rgb_array")
+    inst = instances[0]
+    env.reset(options={"instance": inst})
+    before = env.render()
+    assert before.ndim == 3 and before.shape[2] == 3 and before.dtype == np.uint8
+    env.step(np.zeros(12, dtype=np.float32))
+    after = env.render()
+    red = np.all(after == (220, 30, 30), axis=-1).sum()
+    magenta = np.all(after == (200, 0, 200), axis=-1).sum()
+    assert red > 0 and magenta > 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.float32, (12,), elements=st.floats(width=32, allow_nan=True, allow_infinity=True)))
+def test_step_never_crashes_on_any_action(action):
+    env = bookshelf_env.BookPlaceEnv()
+    env.reset(seed=1)
+    obs, reward, terminated, truncated, info = env.step(action)
+    assert terminated and not truncated
+    assert isinstance(reward, float) and np.isfinite(reward)
+    if not np.all(np.isfinite(action)):
+        assert reward == FAILURE_REWARD and info["verdict"] is None
+    else:
+        assert info["clipped"] == bool(np.any(np.abs(action) > 1))
