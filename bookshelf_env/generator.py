@@ -8,8 +8,10 @@ accepted instance is an independent draw from one fixed distribution.
 The paper caps "all straight" samples (every stored book within 0.05 rad of upright) at 10 % of a
 run with a counter, which makes a draw depend on the draws before it. Here the cap is an acceptance
 probability for all-straight draws, ``straight_accept_probability``, set from the measured natural
-share of all-straight draws so that their expected share of accepted instances is the paper's
-10 % (or the natural share, where that is already lower).
+share q of all-straight draws so that their expected share of accepted instances is the paper's
+cap c = 10 %: p = c (1 - q) / (q (1 - c)). Measured with p = 1 on 3000 instances (N = 3,
+``python benchmarks/foundation.py --n 3000 --straight-accept-probability 1``): q = 11.3 %, so
+p = 0.87. For other N, measure q the same way; where q <= c the cap does not bind (p = 1).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ class GeneratorConfig:
     y_jitter: int = 20  # px, random-walk step of the starting heights
     max_removed_tilt: float = 0.2  # rad, the removed book must be this upright
     straight_tilt: float = 0.05  # rad, "straight" threshold for the all-straight rule
-    straight_accept_probability: float = 1.0  # see the module docstring (measured: cap not binding)
+    straight_accept_probability: float = 0.87  # see the module docstring
     settle_time: float = 5.0  # s of simulated time per settle
     ke_threshold: float = 5e-25  # pymunk kinetic energy below which a book is at rest
     rest_frames: int = 3  # frames (cumulative) with every book at rest

@@ -119,3 +119,24 @@ def test_step_never_crashes_on_any_action(action):
         assert reward == FAILURE_REWARD and info["verdict"] is None
     else:
         assert info["clipped"] == bool(np.any(np.abs(action) > 1))
+
+
+@pytest.mark.parametrize("vectorization_mode", ["sync", "async"])
+def test_vector_envs_reset_on_the_same_step(vectorization_mode):
+    envs = gym.make_vec(
+        "BookPlace-v0",
+        num_envs=2,
+        vectorization_mode=vectorization_mode,
+        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP},
+    )
+    try:
+        obs, _ = envs.reset(seed=0)
+        assert obs.shape == (2, 17) and obs.dtype == np.float32
+        for _ in range(2):
+            new_obs, rewards, terminated, truncated, _ = envs.step(np.zeros((2, 12), dtype=np.float32))
+            assert terminated.all() and not truncated.any()
+            assert np.all(rewards == FAILURE_REWARD)
+            assert not np.array_equal(new_obs, obs), "same-step autoreset returns the next episode's Θ"
+            obs = new_obs
+    finally:
+        envs.close()
