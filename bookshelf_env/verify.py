@@ -28,21 +28,26 @@ _SIMULATION_LIMIT_PX = 1e4
 
 @dataclass(frozen=True)
 class Tolerances:
-    """How exact "exact" is. Defaults are measured, see BENCHMARKS.md.
+    """How exact "exact" is. Defaults are measured (BENCHMARKS.md, "Verifier tolerances").
 
     The corner rounding of the physics shapes (1 px, cut into the rectangle) lets a settled
     leaning book's nominal corner sit up to 0.41 px inside a neighbour or below the floor, and
     pymunk lets contacts sink by its collision slop (0.1 px): 1 px covers both, a 3 px overlap does
-    not pass. Floor contact uses the model's δ = 1.5 px. The motion limits sit well above what a
-    settled scene does when rebuilt (well under 0.5 px) and well below a book tipping over.
+    not pass. Floor contact uses the model's δ = 1.5 px.
+
+    The motion limits accept what the model itself calls feasible and physics merely settles: a
+    book hovering δ = 1.5 px drops 1.5 px, and an "upright" book tilted by ε_θ = 0.05 rad falls
+    flat, turning 0.05 rad and moving its centre up to about H/2·ε_θ ≈ 2.3 px. On MPCC solutions
+    such settling measured ≤ 2.6 px and ≤ 0.062 rad, while every book that slid or tipped moved
+    ≥ 4.5 px and turned ≥ 0.13 rad; 3 px and 0.1 rad sit in that gap.
     """
 
     overlap_px: float = 1.0  # largest allowed penetration depth between two books
     outside_px: float = 1.0  # how far a vertex may lie outside the shelf
     floor_gap_px: float = 1.5  # a book's lowest vertex may be this far above the floor
     upright_cos: float = -1e-9  # cos θ must be at least this (θ within [-π/2, π/2])
-    max_displacement_px: float = 2.0  # centre motion allowed during the stability test
-    max_rotation_rad: float = 0.05  # rotation allowed during the stability test
+    max_displacement_px: float = 3.0  # centre motion allowed during the stability test
+    max_rotation_rad: float = 0.1  # rotation allowed during the stability test
     settle_time: float = 1.0  # s simulated in the stability test
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
