@@ -1,0 +1,144 @@
+"""Initial guesses for the MIBLP's solution vector x (formulation.md §6).
+
+- zero: all zeros, the solver default (the paper's "zero initial guess");
+- manual: the before-scene (the 4-book settled scene the generator knows). It is privileged
+  information: the observation Θ does not carry it;
+- from a placement: any (N+1, 3) array of poses, e.g. a neighbour's solution or Θ's own poses;
+- from a solution vector: a stored x, checked and copied.
+
+From poses, every block of x is built exactly: p, R(θ), the vertices, modes by the §6 rule on
+sin θ, and for each pair an exact separating line of the two fixed rectangles (the separating
+axis of largest gap, ||a|| = 1, b halfway, left member on the ≤ side).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bookshelf_env.geometry import vertices, wrap_angle
+from bookshelf_env.instance import Instance
+from solvers.model import CORNER_SIGNS, BookshelfModel
+
+LYING_SIN = 0.95  # |sin θ| ≥ this: lying (§3 thresholds, ε_θ = 0.05)
+UPRIGHT_SIN = 0.05  # |sin θ| ≤ this: upright
+
+
+def stored_mode(theta: float) -> str:
+    """Mode of a stored book at angle θ: LL / LR lying, UP upright, else KL (θ > 0) / KR."""
+    s = np.sin(theta)
+    if s >= LYING_SIN:
+        return "LL"
+    if s <= -LYING_SIN:
+        return "LR"
+    if abs(s) <= UPRIGHT_SIN:
+        return "UP"
+    return "KL" if theta > 0 else "KR"
+
+
+def in_hand_mode(theta: float) -> str:
+    """Nearest of the in-hand book's modes LL / UP / LR (it never leans)."""
+    s = np.sin(theta)
+    return "LL" if s > 0.5 else "LR" if s < -0.5 else "UP"
+
+
+def separating_line(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, float]:
+    """Unit normal a and offset b with aᵀv ≤ b on ``left``'s corners and ≥ b on ``right``'s.
+
+    The candidate axes are the edge normals of both convex polygons, in both orientations; the one
+    with the largest gap min(a·right) − max(a·left) is taken (the separating-axis theorem: it is
+    positive iff the polygons are disjoint). b is halfway across the gap. Overlapping polygons get
+    the axis of least penetration, which is the best any line can do.
+    """
+    best_gap, best = -np.inf, (np.array([1.0, 0.0]), 0.0)
+    for poly in (left, right):
+        edges = np.roll(poly, -1, axis=0) - poly
+        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        for a in np.concatenate([normals, -normals]):
+            hi_left, lo_right = float((left @ a).max()), float((right @ a).min())
+            if lo_right - hi_left > best_gap + 1e-12:
+                best_gap, best = lo_right - hi_left, (a, 0.5 * (hi_left + lo_right))
+    return best
+
+
+def zero_guess(model: BookshelfModel) -> np.ndarray:
+    """All zeros: the solver default."""
+    return np.zeros(model.layout.n_vars)
+
+
+def guess_from_placement(
+    model: BookshelfModel,
+    sizes: np.ndarray,
+    placement: np.ndarray,
+    in_hand: str | None = None,
+) -> np.ndarray:
+    """x built exactly from poses.
+
+    Args:
+        model: the MIBLP.
+        sizes: (N+1, 2) widths and heights, stored books then the in-hand book.
+        placement: (N+1, 3) poses x, y, θ, same order.
+        in_hand: force the in-hand book's mode (e.g. ``"UP"``); default the nearest mode.
+    """
+    lay = model.layout
+    sizes = np.asarray(sizes, dtype=float)
+    placement = np.asarray(placement, dtype=float)
+    if sizes.shape != (lay.n_bodies, 2) or placement.shape != (lay.n_bodies, 3):
+        raise ValueError(
+            f"need sizes ({lay.n_bodies}, 2) and placement ({lay.n_bodies}, 3) for N = "
+            f"{lay.n_books}, got {sizes.shape} and {placement.shape}"
+        )
+    if not (np.all(np.isfinite(sizes)) and np.all(np.isfinite(placement))):
+        raise ValueError("sizes and placement must be finite (no NaN or inf)")
+    if in_hand is not None and in_hand not in lay.modes(lay.in_hand):
+        raise ValueError(f"in_hand mode must be one of {lay.modes(lay.in_hand)}, got {in_hand!r}")
+    poses = placement.copy()
+    poses[:, 2] = wrap_angle(poses[:, 2])  # a rectangle is π-symmetric; keeps r00 = cos θ ≥ 0
+    verts = vertices(sizes, poses)
+    x = np.zeros(lay.n_vars)
+    for b in range(lay.n_bodies):
+        px, py, t = poses[b]
+        c, s = np.cos(t), np.sin(t)
+        values = {"x": px, "y": py, "r00": c, "r01": -s, "r10": s, "r11": c}
+        for k in range(len(CORNER_SIGNS)):
+            values[f"v{k + 1}x"], values[f"v{k + 1}y"] = verts[b, k]
+        for name, value in values.items():
+            x[lay.book(b, name)] = value
+        if b == lay.in_hand:
+            mode = in_hand or in_hand_mode(t)
+        else:
+            mode = stored_mode(t)
+        x[lay.z(b, mode)] = 1.0
+    for j, (left, right) in enumerate(lay.pairs):
+        a, off = separating_line(verts[left], verts[right])
+        x[lay.pair(j, "a0")], x[lay.pair(j, "a1")], x[lay.pair(j, "b")] = a[0], a[1], off
+    return x
+
+
+def manual_guess(model: BookshelfModel, instance: Instance) -> np.ndarray:
+    """The paper's manual guess: the before-scene's poses, modes by the §6 rule, in-hand upright.
+
+    Reads ``instance.before_placement``, privileged information the observation does not carry.
+
+    Raises:
+        ValueError: the instance has no before-scene (e.g. it was rebuilt from Θ alone).
+    """
+    if instance.before_placement is None:
+        raise ValueError(
+            "the manual guess needs instance.before_placement (the generator's before-scene); "
+            "this instance has none, e.g. because it was built with Instance.from_theta. "
+            "Use the zero guess or a guess from a placement instead."
+        )
+    return guess_from_placement(model, instance.sizes, instance.before_placement, in_hand="UP")
+
+
+def guess_from_solution(model: BookshelfModel, x: np.ndarray) -> np.ndarray:
+    """A copy of a stored solution vector, checked for shape and finiteness."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != (model.layout.n_vars,):
+        raise ValueError(
+            f"a solution vector for N = {model.n_books} has {model.layout.n_vars} entries, got {x.shape}"
+        )
+    if not np.all(np.isfinite(x)):
+        raise ValueError("the solution vector contains NaN or inf")
+    return x.copy()

@@ -1,0 +1,588 @@
+"""The book placement MIBLP as data (formulation.md §3–§4), shared by every reformulation.
+
+Variables, per book b ∈ {0, …, N−1} (stored, left to right) and b = h = N (in hand):
+position p = (x, y), rotation entries r00, r01, r10, r11, vertices v1..v4 (14 numbers); per pair
+j = (l, r), l < r over 0..N in lexicographic order, a separating line a_j ∈ R², b_j with the left
+member on the ≤ side; mode binaries z: 5 per stored book [LL, KL, UP, KR, LR], 3 in hand
+[LL, UP, LR] (18 for N = 3).
+
+Objective (constant −K(Θ) dropped): f = Σ_stored ||p_i||² − 2 c_i·p_i + r00_i² − 2 cos θ0_i r00_i.
+
+Families: A vertices = p + R h; B vertices in the shelf; C R is a rotation; D r00 ≥ 0; E a_j
+separates pair j; F ||a_j|| = 1; G one mode per book (z binary); H lying right; I upright;
+J lying left; K leaning left; L leaning right. Mode rows are relaxed by M(1 − z).
+
+Every family is a function ``(model, x, theta) -> list[Row]`` written only with indexing, +, −
+and ×, so ``x`` and ``theta`` may be numpy arrays or casadi SX/MX vectors alike; a row means
+``lb ≤ expr ≤ ub`` with numeric bounds. :meth:`BookshelfModel.max_violation` evaluates the
+exact rows (z rounded) for a numeric solution vector.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+
+BOOK_FIELDS = (
+    "x", "y", "r00", "r01", "r10", "r11",
+    "v1x", "v1y", "v2x", "v2y", "v3x", "v3y", "v4x", "v4y",
+)  # fmt: skip
+PAIR_FIELDS = ("a0", "a1", "b")
+STORED_MODES = ("LL", "KL", "UP", "KR", "LR")
+IN_HAND_MODES = ("LL", "UP", "LR")
+FAMILIES = ("A", "B", "C", "D", "E", "F", "G", "H", "I", "J", "K", "L")
+# Body-frame vertex offsets v1..v4 as multiples of (W/2, H/2), formulation.md §1.
+CORNER_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
+INF = float("inf")
+
+
+class Row(NamedTuple):
+    """One constraint row ``lb ≤ expr ≤ ub`` of a family.
+
+    ``label`` starts with the row's part of the family and a colon (``"K1:b1.nb.v1>="``): K1, K2,
+    K3, L1, L2, L3, H1, I1, J1, or the family letter. ``bilinear`` marks rows with a product of two
+    variables (C's unit circle, E, F, and K1 / L1 against a neighbour), the rows a McCormick or
+    ADMM reformulation must treat specially; every other row is linear in x for fixed Θ.
+    """
+
+    family: str
+    label: str
+    expr: Any
+    lb: float
+    ub: float
+    bilinear: bool = False
+
+    @property
+    def part(self) -> str:
+        """The sub-family, e.g. ``"K2"``."""
+        return self.label.split(":", 1)[0]
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Constants of the MIBLP. Defaults are the paper's code (formulation.md §3, §10)."""
+
+    shelf_width: float = 176.0  # px, shelf interior x ∈ [−W_s/2, W_s/2]
+    shelf_height: float = 110.0  # px, y ∈ [0, H_s]
+    big_m: float = 1e4  # relaxation constant for mode rows when big_m_rule == "constant"
+    big_m_rule: Literal["constant", "bounds"] = "constant"  # "bounds": M from variable bounds
+    bin_offset: float = 1.5  # px, δ: height / floor-contact / wall-window tolerance
+    angle_offset: float = 0.05  # ε_θ on sin θ for upright (|r10| ≤ ε) and lying (|r10| ≥ 1 − ε)
+    wall_thickness: float = 7.0  # px, t_w: the left-wall lean window is [L − δ, L + t_w + δ]
+    right_wall: Literal["paper", "symmetric"] = "paper"  # [Rt − δ, Rt + δ] or [Rt − t_w − δ, Rt + δ]
+
+    def __post_init__(self) -> None:
+        for name in ("shelf_width", "shelf_height", "big_m"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"ModelConfig.{name} must be positive and finite, got {value!r}")
+        for name in ("bin_offset", "wall_thickness"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"ModelConfig.{name} must be >= 0 and finite, got {value!r}")
+        if not 0 <= self.angle_offset < 1:
+            raise ValueError(f"ModelConfig.angle_offset must be in [0, 1), got {self.angle_offset!r}")
+        if self.big_m_rule not in ("constant", "bounds"):
+            raise ValueError(
+                f"ModelConfig.big_m_rule must be 'constant' or 'bounds', got {self.big_m_rule!r}"
+            )
+        if self.right_wall not in ("paper", "symmetric"):
+            raise ValueError(
+                f"ModelConfig.right_wall must be 'paper' or 'symmetric', got {self.right_wall!r}"
+            )
+
+    @property
+    def left(self) -> float:
+        return -self.shelf_width / 2
+
+    @property
+    def right(self) -> float:
+        return self.shelf_width / 2
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Positions of the named variables in the flat solution vector x."""
+
+    n_books: int  # N stored books; the in-hand book has index N
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_books, int | np.integer) or self.n_books < 1:
+            raise ValueError(f"Layout.n_books must be an int >= 1, got {self.n_books!r}")
+
+    @property
+    def in_hand(self) -> int:
+        return self.n_books
+
+    @property
+    def n_bodies(self) -> int:
+        return self.n_books + 1
+
+    @cached_property
+    def pairs(self) -> tuple[tuple[int, int], ...]:
+        """(l, r) with l < r over books 0..N: (0,1),(0,2),(0,h),(1,2),(1,h),(2,h) for N = 3."""
+        n = self.n_bodies
+        return tuple((i, k) for i in range(n) for k in range(i + 1, n))
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.pairs)
+
+    @property
+    def pair_start(self) -> int:
+        return len(BOOK_FIELDS) * self.n_bodies
+
+    @property
+    def z_start(self) -> int:
+        return self.pair_start + len(PAIR_FIELDS) * self.n_pairs
+
+    @property
+    def n_binaries(self) -> int:
+        return len(STORED_MODES) * self.n_books + len(IN_HAND_MODES)
+
+    @property
+    def n_vars(self) -> int:
+        return self.z_start + self.n_binaries
+
+    def modes(self, book: int) -> tuple[str, ...]:
+        return IN_HAND_MODES if book == self.in_hand else STORED_MODES
+
+    def book(self, book: int, name: str) -> int:
+        """Index of a book field (``"x"``, ``"r10"``, ``"v3y"``, …)."""
+        return len(BOOK_FIELDS) * book + BOOK_FIELDS.index(name)
+
+    def pair(self, j: int, name: str) -> int:
+        """Index of ``"a0"``, ``"a1"`` or ``"b"`` of pair j."""
+        return self.pair_start + len(PAIR_FIELDS) * j + PAIR_FIELDS.index(name)
+
+    def pair_of(self, left: int, right: int) -> int:
+        """Pair number j of books (left, right), left < right."""
+        return self.pairs.index((left, right))
+
+    def z(self, book: int, mode: str) -> int:
+        """Index of the mode binary of ``book``."""
+        if book == self.in_hand:
+            return self.z_start + len(STORED_MODES) * self.n_books + IN_HAND_MODES.index(mode)
+        return self.z_start + len(STORED_MODES) * book + STORED_MODES.index(mode)
+
+    @cached_property
+    def z_slice(self) -> slice:
+        return slice(self.z_start, self.n_vars)
+
+    @cached_property
+    def names(self) -> tuple[str, ...]:
+        """Human-readable names of every entry of x, in order."""
+        out = [f"{_book_name(b, self.in_hand)}.{f}" for b in range(self.n_bodies) for f in BOOK_FIELDS]
+        out += [f"pair{j}{self.pairs[j]}.{f}" for j in range(self.n_pairs) for f in PAIR_FIELDS]
+        out += [f"{_book_name(b, self.in_hand)}.z{m}" for b in range(self.n_bodies) for m in self.modes(b)]
+        return tuple(out)
+
+
+def _book_name(book: int, in_hand: int) -> str:
+    return "h" if book == in_hand else f"b{book}"
+
+
+class _Theta:
+    """Named view of Θ (geometry.py layout: x, y, θ, H, W per stored book; then H_h, W_h)."""
+
+    def __init__(self, theta: Any, n_books: int) -> None:
+        self.t, self.n = theta, n_books
+
+    def width(self, b: int) -> Any:
+        return self.t[5 * self.n + 1] if b == self.n else self.t[5 * b + 4]
+
+    def height(self, b: int) -> Any:
+        return self.t[5 * self.n] if b == self.n else self.t[5 * b + 3]
+
+    def centre(self, i: int) -> tuple[Any, Any]:
+        return self.t[5 * i], self.t[5 * i + 1]
+
+    def angle(self, i: int) -> Any:
+        return self.t[5 * i + 2]
+
+
+def _cos(value: Any) -> Any:
+    if isinstance(value, int | float | np.floating | np.ndarray):
+        return np.cos(value)
+    import casadi  # symbolic Θ: casadi is the only symbolic backend used here
+
+    return casadi.cos(value)
+
+
+class BookshelfModel:
+    """The MIBLP for N stored books and one in hand: layout, bounds, rows A–L, objective."""
+
+    def __init__(self, n_books: int = 3, config: ModelConfig | None = None) -> None:
+        self.layout = Layout(int(n_books))
+        self.config = config or ModelConfig()
+
+    @property
+    def n_books(self) -> int:
+        return self.layout.n_books
+
+    @property
+    def theta_size(self) -> int:
+        return 5 * self.n_books + 2
+
+    # ---- constants ----
+    @property
+    def big_m_length(self) -> float:
+        """M for rows in px: the constant M, or the largest |expr| the bounds allow."""
+        c = self.config
+        if c.big_m_rule == "constant":
+            return c.big_m
+        # |a·v − b| ≤ (|v.x| + |v.y|) + |b| ≤ 2 (W_s/2 + H_s) bounds every length row.
+        return c.shelf_width + 2 * c.shelf_height
+
+    @property
+    def big_m_sine(self) -> float:
+        """M for rows on r10 ∈ [−1, 1]."""
+        return self.config.big_m if self.config.big_m_rule == "constant" else 2.0
+
+    @property
+    def b_bound(self) -> float:
+        """|b_j| ≤ W_s/2 + H_s: a line through the shelf with |a_d| ≤ 1."""
+        return self.config.shelf_width / 2 + self.config.shelf_height
+
+    # ---- bounds: the box of every variable; B and D are exactly bounds ----
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lb, ub) of x. Vertex boxes are family B and r00 ≥ 0 is family D."""
+        lay, c = self.layout, self.config
+        lb, ub = np.full(lay.n_vars, -1.0), np.full(lay.n_vars, 1.0)
+        for b in range(lay.n_bodies):
+            for f in BOOK_FIELDS:
+                i = lay.book(b, f)
+                if f.endswith("x"):
+                    lb[i], ub[i] = c.left, c.right
+                elif f.endswith("y"):
+                    lb[i], ub[i] = 0.0, c.shelf_height
+            lb[lay.book(b, "r00")] = 0.0
+        for j in range(lay.n_pairs):
+            lb[lay.pair(j, "b")], ub[lay.pair(j, "b")] = -self.b_bound, self.b_bound
+        lb[lay.z_slice] = 0.0
+        return lb, ub
+
+    # ---- rows ----
+    def rows(self, x: Any, theta: Any, families: Sequence[str] = FAMILIES) -> list[Row]:
+        """Rows of the named families at (x, Θ); numpy or casadi."""
+        out: list[Row] = []
+        th = _Theta(theta, self.n_books)
+        for name in families:
+            if name not in FAMILY_ROWS:
+                raise ValueError(f"unknown constraint family {name!r}; known: {FAMILIES}")
+            out.extend(FAMILY_ROWS[name](self, x, th))
+        return out
+
+    def objective(self, x: Any, theta: Any) -> Any:
+        """f(x; Θ) of formulation.md §4 (px², constant dropped)."""
+        lay, th = self.layout, _Theta(theta, self.n_books)
+        f = 0.0
+        for i in range(self.n_books):
+            cx, cy = th.centre(i)
+            px, py, c = x[lay.book(i, "x")], x[lay.book(i, "y")], x[lay.book(i, "r00")]
+            f = f + px * px - 2 * cx * px + py * py - 2 * cy * py + c * c - 2 * _cos(th.angle(i)) * c
+        return f
+
+    def objective_constant(self, theta: np.ndarray) -> float:
+        """K(Θ): f + K is the true squared displacement."""
+        th = _Theta(np.asarray(theta, dtype=float), self.n_books)
+        return float(
+            sum(th.centre(i)[0] ** 2 + th.centre(i)[1] ** 2 + np.cos(th.angle(i)) ** 2
+                for i in range(self.n_books))
+        )  # fmt: skip
+
+    # ---- numeric views ----
+    def _check_x(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.layout.n_vars,):
+            raise ValueError(
+                f"x must have shape ({self.layout.n_vars},) for N = {self.n_books}, got {x.shape}"
+            )
+        if not np.all(np.isfinite(x)):
+            raise ValueError("x contains NaN or inf")
+        return x
+
+    def _check_theta(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (self.theta_size,):
+            raise ValueError(
+                f"Θ must have shape ({self.theta_size},) for N = {self.n_books}, got {theta.shape}"
+            )
+        if not np.all(np.isfinite(theta)):
+            raise ValueError("Θ contains NaN or inf")
+        return theta
+
+    def binaries(self, x: np.ndarray) -> np.ndarray:
+        """z rounded to {0, 1} (int8), in layout order."""
+        return np.rint(np.clip(self._check_x(x)[self.layout.z_slice], 0, 1)).astype(np.int8)
+
+    def placement(self, x: np.ndarray) -> np.ndarray:
+        """(N+1, 3) rows x, y, θ = atan2(r10, r00): stored books in order, then the in-hand book."""
+        x, lay = self._check_x(x), self.layout
+        return np.array(
+            [(x[lay.book(b, "x")], x[lay.book(b, "y")],
+              np.arctan2(x[lay.book(b, "r10")], x[lay.book(b, "r00")])) for b in range(lay.n_bodies)]
+        )  # fmt: skip
+
+    def max_violation(
+        self, x: np.ndarray, theta: np.ndarray, round_binaries: bool = True
+    ) -> dict[str, float]:
+        """Largest violation of each exact family A–L at a numeric x (0 when satisfied).
+
+        With ``round_binaries`` the mode binaries are rounded to {0, 1} first, so the rows are
+        exactly the MIBLP's for that mode assignment, and ``"integrality"`` reports how far the
+        given z was from binary. Without it, z is used as given and G includes that distance.
+        """
+        x, theta = self._check_x(x).copy(), self._check_theta(theta)
+        zs = self.layout.z_slice
+        integrality = float(np.max(np.minimum(np.abs(x[zs]), np.abs(1 - x[zs]))))
+        if round_binaries:
+            x[zs] = np.rint(np.clip(x[zs], 0, 1))
+        out = dict.fromkeys(FAMILIES, 0.0)
+        for row in self.rows(x, theta):
+            value = float(row.expr)
+            out[row.family] = max(out[row.family], row.lb - value, value - row.ub)
+        lb, ub = self.bounds()
+        box = np.maximum(lb - x, x - ub)
+        for name in ("B", "D"):  # bounds that are families; other boxes are not in A–L
+            idx = self._bound_indices(name)
+            out[name] = max(out[name], float(box[idx].max(initial=0.0)))
+        if round_binaries:
+            out["integrality"] = integrality
+        else:
+            out["G"] = max(out["G"], integrality)
+        return out
+
+    def _bound_indices(self, family: str) -> np.ndarray:
+        lay = self.layout
+        if family == "D":
+            return np.array([lay.book(b, "r00") for b in range(lay.n_bodies)])
+        return np.array(
+            [lay.book(b, f) for b in range(lay.n_bodies) for f in BOOK_FIELDS if f.startswith("v")]
+        )
+
+
+# ---- helpers shared by the families ----
+def _vertex(model: BookshelfModel, x: Any, b: int, k: int) -> tuple[Any, Any]:
+    lay = model.layout
+    return x[lay.book(b, f"v{k}x")], x[lay.book(b, f"v{k}y")]
+
+
+def _off(model: BookshelfModel, x: Any, b: int, mode: str) -> Any:
+    """1 − z_{b,mode}: 0 when the mode is on, 1 when it is off."""
+    return 1 - x[model.layout.z(b, mode)]
+
+
+def _relaxed(
+    family: str, label: str, expr: Any, lb: float, ub: float, slack: Any, bilinear: bool = False
+) -> list[Row]:
+    """``lb ≤ expr ≤ ub`` when slack = 0, vacuous when slack = M: one row per finite side."""
+    rows = []
+    if lb > -INF:
+        rows.append(Row(family, f"{label}>=", expr + slack, lb, INF, bilinear))
+    if ub < INF:
+        rows.append(Row(family, f"{label}<=", expr - slack, -INF, ub, bilinear))
+    return rows
+
+
+def _sep(model: BookshelfModel, x: Any, j: int, v: tuple[Any, Any]) -> Any:
+    """a_jᵀv − b_j."""
+    lay = model.layout
+    return x[lay.pair(j, "a0")] * v[0] + x[lay.pair(j, "a1")] * v[1] - x[lay.pair(j, "b")]
+
+
+# ---- A: vertices are the rotated corners, v_k = p + R h_k ----
+def rows_a(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, rows = model.layout, []
+    for b in range(lay.n_bodies):
+        w, eta = th.width(b) / 2, th.height(b) / 2
+        px, py = x[lay.book(b, "x")], x[lay.book(b, "y")]
+        r00, r01, r10, r11 = (x[lay.book(b, f)] for f in ("r00", "r01", "r10", "r11"))
+        for k, (sx, sy) in enumerate(CORNER_SIGNS, start=1):
+            hx, hy = sx * w, sy * eta
+            vx, vy = _vertex(model, x, b, k)
+            rows.append(Row("A", f"A:b{b}.v{k}x", vx - px - r00 * hx - r01 * hy, 0.0, 0.0))
+            rows.append(Row("A", f"A:b{b}.v{k}y", vy - py - r10 * hx - r11 * hy, 0.0, 0.0))
+    return rows
+
+
+# ---- B: every vertex inside the shelf interior (no tolerance) ----
+def rows_b(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    c, rows = model.config, []
+    for b in range(model.layout.n_bodies):
+        for k in range(1, 5):
+            vx, vy = _vertex(model, x, b, k)
+            rows.append(Row("B", f"B:b{b}.v{k}x", vx, c.left, c.right))
+            rows.append(Row("B", f"B:b{b}.v{k}y", vy, 0.0, c.shelf_height))
+    return rows
+
+
+# ---- C: R is a rotation: linear ties and cos² + sin² = 1 ----
+def rows_c(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, rows = model.layout, []
+    for b in range(lay.n_bodies):
+        r00, r01, r10, r11 = (x[lay.book(b, f)] for f in ("r00", "r01", "r10", "r11"))
+        rows.append(Row("C", f"C:b{b}.r11=r00", r11 - r00, 0.0, 0.0))
+        rows.append(Row("C", f"C:b{b}.r01=-r10", r01 + r10, 0.0, 0.0))
+        rows.append(Row("C", f"C:b{b}.unit", r00 * r00 + r10 * r10, 1.0, 1.0, True))
+    return rows
+
+
+# ---- D: right side up, θ ∈ [−π/2, π/2] ----
+def rows_d(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay = model.layout
+    return [Row("D", f"D:b{b}.r00>=0", x[lay.book(b, "r00")], 0.0, INF) for b in range(lay.n_bodies)]
+
+
+# ---- E: a_j separates pair j, left member on the ≤ side ----
+def rows_e(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    rows = []
+    for j, (left, right) in enumerate(model.layout.pairs):
+        for k in range(1, 5):
+            rows.append(
+                Row("E", f"E:j{j}.l.v{k}", _sep(model, x, j, _vertex(model, x, left, k)), -INF, 0.0, True)
+            )
+            rows.append(
+                Row("E", f"E:j{j}.r.v{k}", _sep(model, x, j, _vertex(model, x, right, k)), 0.0, INF, True)
+            )
+    return rows
+
+
+# ---- F: separating normals have unit length ----
+def rows_f(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay = model.layout
+    return [
+        Row("F", f"F:j{j}.unit", x[lay.pair(j, "a0")] ** 2 + x[lay.pair(j, "a1")] ** 2, 1.0, 1.0, True)
+        for j in range(lay.n_pairs)
+    ]
+
+
+# ---- G: exactly one mode per book (integrality is z's domain, not a row) ----
+def rows_g(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, rows = model.layout, []
+    for b in range(lay.n_bodies):
+        total = 0.0
+        for m in lay.modes(b):
+            total = total + x[lay.z(b, m)]
+        rows.append(Row("G", f"G:b{b}.sum", total, 1.0, 1.0))
+    return rows
+
+
+def _floor_rest(model: BookshelfModel, x: Any, th: _Theta, family: str, mode: str, lying: bool) -> list[Row]:
+    """Centre height at W/2 (lying) or H/2 (upright), ± δ, when the mode is on."""
+    b_all, rows, d = range(model.layout.n_bodies), [], model.config.bin_offset
+    for b in b_all:
+        half = th.width(b) / 2 if lying else th.height(b) / 2
+        slack = model.big_m_length * _off(model, x, b, mode)
+        rows += _relaxed(family, f"{family}1:b{b}.y", x[model.layout.book(b, "y")] - half, -d, d, slack)
+    return rows
+
+
+# ---- H: lying on its right side, sin θ ≤ −1 + ε_θ, centre at W/2 ----
+def rows_h(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, eps, rows = model.layout, model.config.angle_offset, []
+    for b in range(lay.n_bodies):
+        slack = model.big_m_sine * _off(model, x, b, "LR")
+        rows += _relaxed("H", f"H1:b{b}.r10", x[lay.book(b, "r10")], -INF, -1 + eps, slack)
+    return rows + _floor_rest(model, x, th, "H", "LR", lying=True)
+
+
+# ---- I: upright, |sin θ| ≤ ε_θ, centre at H/2 ----
+def rows_i(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, eps, rows = model.layout, model.config.angle_offset, []
+    for b in range(lay.n_bodies):
+        slack = model.big_m_sine * _off(model, x, b, "UP")
+        rows += _relaxed("I", f"I1:b{b}.r10", x[lay.book(b, "r10")], -eps, eps, slack)
+    return rows + _floor_rest(model, x, th, "I", "UP", lying=False)
+
+
+# ---- J: lying on its left side, sin θ ≥ 1 − ε_θ, centre at W/2 ----
+def rows_j(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, eps, rows = model.layout, model.config.angle_offset, []
+    for b in range(lay.n_bodies):
+        slack = model.big_m_sine * _off(model, x, b, "LL")
+        rows += _relaxed("J", f"J1:b{b}.r10", x[lay.book(b, "r10")], 1 - eps, INF, slack)
+    return rows + _floor_rest(model, x, th, "J", "LL", lying=True)
+
+
+# ---- K: stored book leaning left on its left neighbour (or the left wall) ----
+def rows_k(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, c, rows = model.layout, model.config, []
+    d, big = c.bin_offset, model.big_m_length
+    for i in range(model.n_books):
+        s = big * _off(model, x, i, "KL")
+        xi, v3 = x[lay.book(i, "x")], _vertex(model, x, i, 3)
+        if i == 0:
+            # K1 wall: the top-left corner rests in the left wall's window
+            rows += _relaxed(
+                "K", "K1:b0.wall", _vertex(model, x, 0, 4)[0], c.left - d, c.left + c.wall_thickness + d, s
+            )
+        else:
+            j = lay.pair_of(i - 1, i)
+            # K1: the line of pair (i−1, i) touches the neighbour's v1 and this book's v4
+            rows += _relaxed(
+                "K", f"K1:b{i}.nb.v1", _sep(model, x, j, _vertex(model, x, i - 1, 1)), 0.0, 0.0, s, True
+            )
+            rows += _relaxed(
+                "K", f"K1:b{i}.own.v4", _sep(model, x, j, _vertex(model, x, i, 4)), 0.0, 0.0, s, True
+            )
+            # K2: centre right of the neighbour's centre and left of its own floor corner v3
+            rows += _relaxed("K", f"K2:b{i}.x>=nb", xi - x[lay.book(i - 1, "x")], 0.0, INF, s)
+            rows += _relaxed("K", f"K2:b{i}.x<=v3", v3[0] - xi, 0.0, INF, s)
+        # K3: bottom-left corner on the floor, top tilted left
+        rows += _relaxed("K", f"K3:b{i}.floor", v3[1], -d, d, s)
+        rows += _relaxed(
+            "K",
+            f"K3:b{i}.r10>=0",
+            x[lay.book(i, "r10")],
+            0.0,
+            INF,
+            model.big_m_sine * _off(model, x, i, "KL"),
+        )
+    return rows
+
+
+# ---- L: stored book leaning right on its right neighbour (or the right wall) ----
+def rows_l(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
+    lay, c, rows = model.layout, model.config, []
+    d, big, last = c.bin_offset, model.big_m_length, model.n_books - 1
+    for i in range(model.n_books):
+        s = big * _off(model, x, i, "KR")
+        xi, v2 = x[lay.book(i, "x")], _vertex(model, x, i, 2)
+        if i == last:
+            # L1 wall: the top-right corner in the right wall's window (paper: asymmetric to K1)
+            low = c.right - d - (c.wall_thickness if c.right_wall == "symmetric" else 0.0)
+            rows += _relaxed("L", f"L1:b{i}.wall", _vertex(model, x, i, 1)[0], low, c.right + d, s)
+        else:
+            j = lay.pair_of(i, i + 1)
+            # L1: the line of pair (i, i+1) touches this book's v1 and the neighbour's v4
+            rows += _relaxed(
+                "L", f"L1:b{i}.own.v1", _sep(model, x, j, _vertex(model, x, i, 1)), 0.0, 0.0, s, True
+            )
+            rows += _relaxed(
+                "L", f"L1:b{i}.nb.v4", _sep(model, x, j, _vertex(model, x, i + 1, 4)), 0.0, 0.0, s, True
+            )
+            # L2: centre right of its own floor corner v2 and left of the neighbour's centre
+            rows += _relaxed("L", f"L2:b{i}.x>=v2", xi - v2[0], 0.0, INF, s)
+            rows += _relaxed("L", f"L2:b{i}.x<=nb", x[lay.book(i + 1, "x")] - xi, 0.0, INF, s)
+        # L3: bottom-right corner on the floor, top tilted right
+        rows += _relaxed("L", f"L3:b{i}.floor", v2[1], -d, d, s)
+        rows += _relaxed(
+            "L",
+            f"L3:b{i}.r10<=0",
+            x[lay.book(i, "r10")],
+            -INF,
+            0.0,
+            model.big_m_sine * _off(model, x, i, "KR"),
+        )
+    return rows
+
+
+FAMILY_ROWS: dict[str, Callable[[BookshelfModel, Any, _Theta], list[Row]]] = {
+    "A": rows_a, "B": rows_b, "C": rows_c, "D": rows_d, "E": rows_e, "F": rows_f,
+    "G": rows_g, "H": rows_h, "I": rows_i, "J": rows_j, "K": rows_k, "L": rows_l,
+}  # fmt: skip

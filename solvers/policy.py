@@ -1,0 +1,146 @@
+"""A solver (plus an optional warm-start proposer) acting as a policy, stable-baselines3 style.
+
+``SolverPolicy.solve(instance)`` tries its initial guesses in order (the proposer's top k, or the
+one fixed guess) and returns the first result the solver calls found, with ``trials`` its
+1-based index and times summed over the trials. ``predict(obs)`` does the same from the
+observation Θ and returns the env's action. The manual guess needs the before-scene, which Θ
+does not carry: ``predict`` then needs the instance passed in (``instance=``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from bookshelf_env.geometry import Shelf, n_books_from_theta
+from bookshelf_env.instance import Instance
+from solvers.result import SolveResult
+
+
+class Solver(Protocol):
+    """Anything that solves an instance from an initial guess."""
+
+    def solve(self, instance: Instance, guess: Any = ..., trial: int = 1) -> SolveResult: ...
+
+
+class Proposer(Protocol):
+    """Turns Θ into ranked candidates (guesses the solver accepts)."""
+
+    def propose(self, theta: np.ndarray, k: int) -> Sequence[Any]: ...
+
+
+class SolverPolicy:
+    """A solver as a policy: observation Θ (or an Instance) in, placement out.
+
+    Args:
+        solver: e.g. :class:`solvers.mpcc.MPCCSolver`.
+        guess: the fixed initial guess when there is no proposer. ``"manual"`` reads the
+            instance's before-scene, privileged information the observation does not carry, so
+            ``predict`` on an observation alone raises unless ``instance=`` is given.
+            ``"zero"`` and ``"theta"`` need Θ only.
+        proposer: optional warm-start proposer; its top ``k`` candidates are tried in order.
+        k: number of candidates to ask the proposer for.
+        shelf: the shelf an observation refers to (Θ does not carry it); default 176 × 110 px.
+    """
+
+    def __init__(
+        self,
+        solver: Solver,
+        guess: Any = "zero",
+        proposer: Proposer | None = None,
+        k: int = 1,
+        shelf: Shelf | None = None,
+    ) -> None:
+        if not isinstance(k, int) or k < 1:
+            raise ValueError(f"SolverPolicy.k must be an int >= 1, got {k!r}")
+        self.solver, self.guess, self.proposer, self.k = solver, guess, proposer, k
+        self.shelf = shelf or Shelf()
+        self.last_result: SolveResult | None = None
+
+    @property
+    def needs_instance(self) -> bool:
+        """True when the guess reads privileged information (the before-scene)."""
+        return self.proposer is None and isinstance(self.guess, str) and self.guess == "manual"
+
+    def _candidates(self, instance: Instance) -> list[Any]:
+        if self.proposer is None:
+            return [self.guess]
+        candidates = list(self.proposer.propose(instance.theta, self.k))[: self.k]
+        if not candidates:
+            raise ValueError("the proposer returned no candidates")
+        return candidates
+
+    def solve(self, instance: Instance) -> SolveResult:
+        """Try the candidates in order; the first found result, or the last failure."""
+        wall = solver_time = 0.0
+        result: SolveResult | None = None
+        for trial, guess in enumerate(self._candidates(instance), start=1):
+            result = self.solver.solve(instance, guess, trial=trial)
+            wall += result.wall_time
+            solver_time += result.solver_time
+            if result.found:
+                break
+        assert result is not None, "there is at least one candidate"
+        result = replace(result, wall_time=wall, solver_time=solver_time)
+        self.last_result = result
+        return result
+
+    def predict(
+        self,
+        obs: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+        instance: Instance | Sequence[Instance] | None = None,
+    ) -> tuple[np.ndarray, Any]:
+        """The action for Θ (one obs, or a batch of shape (n_envs, 5N+2)); state is passed through.
+
+        On a failed solve the action encodes the solver's last iterate (or, without one, the
+        stored books where they are and the in-hand book upright at the shelf's centre): the env
+        then judges it, typically as a failure.
+
+        Raises:
+            ValueError: a malformed obs, an instance that does not match obs, or a manual guess
+                without ``instance``.
+        """
+        from bookshelf_env.env import placement_to_action  # the env imports heavier modules
+
+        arr = np.asarray(obs, dtype=float)
+        batched = arr.ndim == 2
+        rows = arr if batched else arr[None, :]
+        if rows.ndim != 2:
+            raise ValueError(f"obs must be Θ of shape (5N+2,) or (n_envs, 5N+2), got {arr.shape}")
+        n_books_from_theta(rows.shape[1])  # raises on a bad length
+        if not np.all(np.isfinite(rows)):
+            raise ValueError("obs contains NaN or inf")
+        if instance is None:
+            if self.needs_instance:
+                raise ValueError(
+                    "this SolverPolicy uses the manual guess, which reads the before-scene "
+                    "(privileged information not in the observation): call "
+                    "predict(obs, instance=info['instance']) or use guess='zero'/'theta'"
+                )
+            instances = [Instance.from_theta(t, self.shelf) for t in rows]
+        else:
+            instances = [instance] if isinstance(instance, Instance) else list(instance)
+            if len(instances) != len(rows):
+                raise ValueError(f"got {len(instances)} instances for {len(rows)} observations")
+            for t, inst in zip(rows, instances, strict=True):
+                ref = inst.theta
+                if t.shape != ref.shape or not np.allclose(t, ref, rtol=1e-5, atol=1e-3):
+                    raise ValueError("the instance passed to predict does not match obs (Θ differs)")
+        actions = []
+        for inst in instances:
+            result = self.solve(inst)
+            placement = result.placement
+            if placement is None:
+                placement = result.extras.get("last_placement")
+            if placement is None:
+                in_hand = [0.0, inst.in_hand.height / 2, 0.0]
+                placement = np.vstack([inst.stored_poses, in_hand])
+            actions.append(np.clip(placement_to_action(placement, inst.shelf), -1.0, 1.0))
+        action = np.stack(actions) if batched else actions[0]
+        return action, state
