@@ -12,10 +12,14 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from bookshelf_env.geometry import vertices
 from bookshelf_env.instance import Instance
+from bookshelf_env.verify import objective
+from solvers.result import SolveResult
 
 GAP_CLEARANCE_PX = 1.0  # free space kept on each side of a book put in a gap
 
@@ -29,9 +33,7 @@ def gap_placement(instance: Instance, clearance: float = GAP_CLEARANCE_PX) -> np
     best: tuple[float, float] | None = None
     reach = instance.shelf.left
     for lo, hi in [*spans, (instance.shelf.right, instance.shelf.right)]:
-        if lo - reach >= sizes[-1, 0] + 2 * clearance and (
-            best is None or lo - reach > best[1] - best[0]
-        ):
+        if lo - reach >= sizes[-1, 0] + 2 * clearance and (best is None or lo - reach > best[1] - best[0]):
             best = (reach, lo)
         reach = max(reach, hi)
     if best is None:
@@ -68,3 +70,18 @@ def constructive_placement(instance: Instance) -> np.ndarray | None:
     """The gap placement when one exists, else all upright side by side."""
     placement = gap_placement(instance)
     return placement if placement is not None else upright_placement(instance)
+
+
+class ConstructiveSolver:
+    """The constructive baseline behind the solver interface (``solve(instance) -> SolveResult``)."""
+
+    name = "rule"
+
+    def solve(self, instance: Instance) -> SolveResult:
+        start = time.perf_counter()
+        placement = constructive_placement(instance)
+        elapsed = time.perf_counter() - start
+        if placement is None:
+            return SolveResult(False, None, None, "no upright arrangement fits", 1, elapsed, elapsed)
+        status = "gap" if np.array_equal(placement[:-1], instance.stored_poses) else "all upright"
+        return SolveResult(True, placement, objective(instance, placement), status, 1, elapsed, elapsed)

@@ -1,0 +1,68 @@
+import json
+
+import numpy as np
+
+import evaluate
+from bookshelf_env import Instance, verify
+
+FIELDS = {
+    "method", "data_size", "seed", "theta", "instance", "placement", "verified_success",
+    "solver_success", "objective", "cost", "solve_time_s", "trials", "violations",
+}  # fmt: skip
+
+
+def _records(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_a_tiny_sweep_writes_every_file_with_the_schema(tmp_path):
+    out = tmp_path / "eval"
+    evaluate.main(["--quick", "--methods", "constructive", "--n-test", "4", "--out", str(out)])
+    for name in (
+        "results.jsonl",
+        "summary.md",
+        "summary.csv",
+        "success_vs_data.png",
+        "solve_times.png",
+        "shelves_constructive.png",
+    ):
+        assert (out / name).exists(), name
+    records = _records(out / "results.jsonl")
+    assert len(records) == 4
+    for rec in records:
+        assert FIELDS <= set(rec)
+        assert set(rec["instance"]) >= {"shelf", "stored", "in_hand"}
+        inst = Instance.from_dict(rec["instance"])
+        np.testing.assert_allclose(rec["theta"], inst.theta)
+        assert rec["verified_success"] == verify(inst, np.array(rec["placement"])).success
+    assert "constructive" in (out / "summary.md").read_text()
+
+
+def test_a_rerun_resumes_without_duplicates_and_drops_a_torn_line(tmp_path):
+    out = tmp_path / "eval"
+    argv = ["--methods", "constructive", "--n-test", "3", "--out", str(out)]
+    evaluate.main(argv)
+    path = out / "results.jsonl"
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(lines[:2]) + "\n" + lines[2][:25])  # killed mid-write
+    evaluate.main(argv)
+    records = _records(path)
+    assert sorted(r["seed"] for r in records) == sorted({r["seed"] for r in records})
+    assert len(records) == 3
+
+
+def test_a_theta_file_skips_methods_that_need_the_before_scene(tmp_path, instances):
+    thetas = tmp_path / "thetas.json"
+    thetas.write_text(json.dumps([inst.theta.tolist() for inst in instances[:2]]))
+    out = tmp_path / "eval"
+    evaluate.main(["--methods", "constructive", "--theta-file", str(thetas), "--out", str(out)])
+    records = _records(out / "results.jsonl")
+    assert [r["seed"] for r in records] == [0, 1]
+    assert all(r["instance"]["before_placement"] is None for r in records)
+
+
+def test_unknown_methods_are_refused_with_the_list():
+    import pytest
+
+    with pytest.raises(ValueError, match="available"):
+        evaluate.parse_args(["--methods", "nope"])
