@@ -1,0 +1,199 @@
+"""CoCo (Cauligi et al.): every distinct binary vector is a strategy class; an MLP ranks them.
+
+Training (formulation.md §8): Θ, standardised by the training set's mean and std, goes through a
+feed-forward net 5N+2 → hidden (ReLU, dropout) → n_strategies, trained with cross-entropy and
+Adam. Defaults are the CoCo code's: one hidden layer of 10 000 units, dropout 0.15, lr 3e-4,
+weight decay 1e-5, batch 20, up to 50 epochs. A held-out split (10 %) picks the epoch with the
+best validation loss (early stopping, patience 10). Seeded; CPU. Online, ``propose`` returns the
+binary vectors of the top-k classes.
+
+torch is imported lazily: install the ``learn`` extra (``pip install -e '.[learn]'``).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bookshelf_env.geometry import n_books_from_theta
+from learners.base import ArtifactMeta, check_theta, load_artifact, save_artifact, training_arrays
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError("CoCo needs torch: pip install -e '.[learn]'") from e
+    return torch
+
+
+@dataclass(frozen=True)
+class CoCoConfig:
+    """Training settings; the defaults are the CoCo code's (formulation.md §8)."""
+
+    hidden: int = 10_000  # units of the single hidden layer
+    dropout: float = 0.15
+    lr: float = 3e-4
+    weight_decay: float = 1e-5
+    batch_size: int = 20
+    epochs: int = 50  # upper bound; early stopping may end sooner
+    val_fraction: float = 0.1  # held out for early stopping (0: train on everything, no stopping)
+    patience: int = 10  # epochs without a better validation loss before stopping
+    seed: int = 0
+    threads: int = 2  # torch intra-op threads
+
+    def __post_init__(self) -> None:
+        for name in ("hidden", "batch_size", "epochs", "patience", "threads"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"CoCoConfig.{name} must be an int >= 1, got {value!r}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"CoCoConfig.dropout must be in [0, 1), got {self.dropout!r}")
+        if not 0 <= self.val_fraction < 1:
+            raise ValueError(f"CoCoConfig.val_fraction must be in [0, 1), got {self.val_fraction!r}")
+        if not (self.lr > 0 and self.weight_decay >= 0):
+            raise ValueError("CoCoConfig.lr must be > 0 and weight_decay >= 0")
+
+
+def _network(n_in: int, hidden: int, n_out: int, dropout: float):
+    nn = _torch().nn
+    return nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Dropout(dropout), nn.Linear(hidden, n_out))
+
+
+class CoCoProposer:
+    """Strategy classifier over binary vectors; ``propose`` gives the top-k strategies."""
+
+    name = "coco"
+
+    def __init__(self, config: CoCoConfig | None = None) -> None:
+        self.config = config or CoCoConfig()
+        self.strategies_: np.ndarray | None = None  # (n_classes, n_binaries) int8
+        self.mean_: np.ndarray | None = None
+        self.std_: np.ndarray | None = None
+        self.net_ = None
+        self.history_: list[dict[str, float]] = []
+        self.data_size_ = 0
+
+    def fit(self, data: Any, progress: bool = False) -> CoCoProposer:
+        torch = _torch()
+        cfg = self.config
+        theta, binaries = training_arrays(data, "binaries")
+        n_books_from_theta(theta.shape[1])
+        strategies, labels = np.unique(np.rint(binaries).astype(np.int8), axis=0, return_inverse=True)
+        self.strategies_ = strategies
+        self.data_size_ = len(theta)
+        self.mean_ = theta.mean(axis=0)
+        std = theta.std(axis=0)
+        self.std_ = np.where(std > 1e-9, std, 1.0)
+        features = (theta - self.mean_) / self.std_
+
+        torch.set_num_threads(cfg.threads)
+        gen = torch.Generator().manual_seed(cfg.seed)
+        torch.manual_seed(cfg.seed)
+        order = np.random.default_rng(cfg.seed).permutation(len(theta))
+        n_val = int(round(cfg.val_fraction * len(theta))) if len(theta) >= 10 else 0
+        val, train = order[:n_val], order[n_val:]
+        x = torch.as_tensor(features, dtype=torch.float32)
+        y = torch.as_tensor(labels.reshape(-1), dtype=torch.long)
+        net = _network(x.shape[1], cfg.hidden, len(strategies), cfg.dropout)
+        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        loss_fn = torch.nn.CrossEntropyLoss()
+        best_loss, best_state, stale = np.inf, None, 0
+        epochs = range(cfg.epochs)
+        if progress:
+            from tqdm import tqdm
+
+            epochs = tqdm(epochs, desc="coco epochs", unit="epoch")
+        self.history_ = []
+        for epoch in epochs:
+            net.train()
+            perm = torch.as_tensor(train)[torch.randperm(len(train), generator=gen)]
+            total = 0.0
+            for start in range(0, len(perm), cfg.batch_size):
+                batch = perm[start : start + cfg.batch_size]
+                opt.zero_grad()
+                loss = loss_fn(net(x[batch]), y[batch])
+                loss.backward()
+                opt.step()
+                total += loss.item() * len(batch)
+            record = {"epoch": epoch, "train_loss": total / max(1, len(train))}
+            if n_val:
+                net.eval()
+                with torch.no_grad():
+                    logits = net(x[val])
+                    val_loss = float(loss_fn(logits, y[val]))
+                    record["val_loss"] = val_loss
+                    record["val_top1"] = float((logits.argmax(1) == y[val]).float().mean())
+                if val_loss < best_loss - 1e-6:
+                    best_loss, best_state, stale = val_loss, copy.deepcopy(net.state_dict()), 0
+                else:
+                    stale += 1
+            self.history_.append(record)
+            if n_val and stale >= cfg.patience:
+                break
+        if best_state is not None:
+            net.load_state_dict(best_state)
+        net.eval()
+        self.net_ = net
+        return self
+
+    def _check_fitted(self) -> None:
+        if self.net_ is None:
+            raise RuntimeError("CoCoProposer is not fitted: call fit(data) or CoCoProposer.load(path)")
+
+    def scores(self, theta: np.ndarray) -> np.ndarray:
+        """Class logits for one Θ."""
+        torch = _torch()
+        self._check_fitted()
+        features = (check_theta(theta, len(self.mean_)) - self.mean_) / self.std_
+        with torch.no_grad():
+            return self.net_(torch.as_tensor(features, dtype=torch.float32)[None])[0].numpy()
+
+    def propose(self, theta: np.ndarray, k: int) -> list[np.ndarray]:
+        """Binary vectors of the k highest-scoring strategies, best first."""
+        if not isinstance(k, int | np.integer) or k < 1:
+            raise ValueError(f"k must be an int >= 1, got {k!r}")
+        logits = self.scores(theta)
+        top = np.argsort(-logits, kind="stable")[:k]
+        return [self.strategies_[i].copy() for i in top]
+
+    @property
+    def n_strategies(self) -> int:
+        self._check_fitted()
+        return len(self.strategies_)
+
+    def save(self, path: Path) -> None:
+        self._check_fitted()
+        meta = ArtifactMeta(
+            self.name,
+            "binaries",
+            n_books_from_theta(len(self.mean_)),
+            self.data_size_,
+            settings=asdict(self.config),
+        )
+        state = {
+            "strategies": self.strategies_,
+            "mean": self.mean_,
+            "std": self.std_,
+            "net": {k: v.numpy() for k, v in self.net_.state_dict().items()},
+            "history": self.history_,
+        }
+        save_artifact(path, meta, state)
+
+    @classmethod
+    def load(cls, path: Path, n_books: int | None = None) -> CoCoProposer:
+        torch = _torch()
+        meta, state = load_artifact(path, cls.name, n_books)
+        proposer = cls(CoCoConfig(**meta.settings))
+        proposer.strategies_, proposer.mean_, proposer.std_ = state["strategies"], state["mean"], state["std"]
+        net = _network(
+            len(proposer.mean_), proposer.config.hidden, len(proposer.strategies_), proposer.config.dropout
+        )
+        net.load_state_dict({k: torch.as_tensor(v) for k, v in state["net"].items()})
+        net.eval()
+        proposer.net_, proposer.history_, proposer.data_size_ = net, state["history"], meta.data_size
+        return proposer

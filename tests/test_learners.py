@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+
+from learners.base import ArrayData
+from learners.knn import KNNConfig, KNNProposer
+
+
+def _toy(n=60, seed=0, n_bits=130):
+    rng = np.random.default_rng(seed)
+    theta = rng.normal(size=(n, 17)) * np.r_[np.tile([50, 30, 1, 20, 10], 3), 20, 10]
+    binaries = rng.integers(0, 2, size=(n, n_bits))
+    x = rng.normal(size=(n, 30))
+    return ArrayData(theta=theta, x=x, binaries=binaries)
+
+
+@pytest.mark.parametrize("scaling", ["standard", "raw"])
+def test_knn_returns_a_training_points_own_solution_first(scaling):
+    data = _toy()
+    for target in ("x", "binaries"):
+        knn = KNNProposer(KNNConfig(target=target, scaling=scaling)).fit(data)
+        for i in (0, 17, 59):
+            first = knn.propose(data.theta[i], 3)[0]
+            np.testing.assert_array_equal(first, getattr(data, target)[i])
+
+
+def test_knn_drops_duplicate_candidates():
+    data = _toy()
+    binaries = data.binaries.copy()
+    binaries[1::2] = binaries[0::2]  # every strategy twice
+    knn = KNNProposer(KNNConfig(target="binaries")).fit(ArrayData(data.theta, binaries=binaries))
+    cands = knn.propose(data.theta[0], 10)
+    assert len(cands) == 10
+    assert len({c.tobytes() for c in cands}) == 10
+
+
+def test_knn_round_trips_and_refuses_another_n(tmp_path):
+    data = _toy()
+    knn = KNNProposer(KNNConfig(target="binaries")).fit(data)
+    knn.save(tmp_path / "knn")
+    again = KNNProposer.load(tmp_path / "knn", n_books=3)
+    for i in range(5):
+        np.testing.assert_array_equal(again.propose(data.theta[i], 4), knn.propose(data.theta[i], 4))
+    with pytest.raises(ValueError, match="N = 3"):
+        KNNProposer.load(tmp_path / "knn", n_books=4)
+
+
+def test_knn_rejects_bad_input():
+    knn = KNNProposer()
+    with pytest.raises(RuntimeError, match="not fitted"):
+        knn.propose(np.zeros(17), 1)
+    knn.fit(_toy())
+    with pytest.raises(ValueError, match="17 entries"):
+        knn.propose(np.zeros(12), 1)
+    with pytest.raises(ValueError, match="NaN"):
+        knn.propose(np.full(17, np.nan), 1)
+    with pytest.raises(ValueError, match="theta"):
+        KNNProposer().fit(ArrayData(theta=np.zeros(17)))
+
+
+def test_coco_fits_a_tiny_dataset_perfectly(tmp_path):
+    pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    data = _toy(n=40)
+    strategies = data.binaries[:4]
+    labels = np.arange(40) % 4
+    tiny = ArrayData(theta=data.theta, binaries=strategies[labels])
+    coco = CoCoProposer(
+        CoCoConfig(hidden=128, epochs=150, val_fraction=0.0, batch_size=40, lr=1e-2, dropout=0.0)
+    ).fit(tiny)
+    assert coco.n_strategies == 4
+    for i in range(40):
+        np.testing.assert_array_equal(coco.propose(data.theta[i], 1)[0], strategies[labels[i]])
+    top = coco.propose(data.theta[0], 10)
+    assert len(top) == 4 and len({t.tobytes() for t in top}) == 4  # only 4 strategies exist
+    coco.save(tmp_path / "coco")
+    again = CoCoProposer.load(tmp_path / "coco", n_books=3)
+    np.testing.assert_allclose(again.scores(data.theta[3]), coco.scores(data.theta[3]), rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="not 'knn'|coco"):
+        KNNProposer.load(tmp_path / "coco")
+
+
+def test_bc_fits_a_smooth_map_and_proposes_distinct_candidates(tmp_path):
+    pytest.importorskip("torch")
+    from learners.bc import BCConfig, BCProposer
+
+    rng = np.random.default_rng(1)
+    theta = rng.normal(size=(200, 17))
+    x = theta[:, :5] @ rng.normal(size=(5, 8))  # linear in Θ: a net must get close
+    bc = BCProposer(BCConfig(hidden=(64,), epochs=200, ensemble=2, lr=3e-3)).fit(ArrayData(theta, x=x))
+    err = np.mean([np.abs(bc.predict(theta[i]) - x[i]).mean() for i in range(20)])
+    assert err < 0.2 * np.abs(x).mean()
+    cands = bc.propose(theta[0], 5)
+    assert len(cands) == 5 and len({c.tobytes() for c in cands}) == 5
+    bc.save(tmp_path / "bc")
+    again = BCProposer.load(tmp_path / "bc", n_books=3)
+    np.testing.assert_allclose(again.predict(theta[3]), bc.predict(theta[3]), rtol=1e-5, atol=1e-5)
