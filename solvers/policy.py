@@ -1,14 +1,16 @@
 """A solver (plus an optional warm-start proposer) acting as a policy, stable-baselines3 style.
 
 ``SolverPolicy.solve(instance)`` tries its initial guesses in order (the proposer's top k, or the
-one fixed guess) and returns the first result the solver calls found, with ``trials`` its
-1-based index and times summed over the trials. ``predict(obs)`` does the same from the
+one fixed guess) and returns the first result whose placement ``verify`` accepts (or, with
+``stop_on="solver"``, the first the solver calls found), with ``trials`` its 1-based index and
+the wall time of the whole call: proposal, solves and verifications. ``predict(obs)`` does the same from the
 observation Θ and returns the env's action. The manual guess needs the before-scene, which Θ
 does not carry: ``predict`` then needs the instance passed in (``instance=``).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any, Protocol
@@ -44,6 +46,10 @@ class SolverPolicy:
         proposer: optional warm-start proposer; its top ``k`` candidates are tried in order.
         k: number of candidates to ask the proposer for.
         shelf: the shelf an observation refers to (Θ does not carry it); default 176 × 110 px.
+        stop_on: ``"verify"`` (default) stops at the first candidate whose placement
+            ``bookshelf_env.verify`` accepts; ``"solver"`` at the first the solver calls found
+            (the paper's rule). Either way the wall time covers the proposal, every solve and
+            every verification up to the stop.
     """
 
     def __init__(
@@ -53,9 +59,13 @@ class SolverPolicy:
         proposer: Proposer | None = None,
         k: int = 1,
         shelf: Shelf | None = None,
+        stop_on: str = "verify",
     ) -> None:
         if not isinstance(k, int) or k < 1:
             raise ValueError(f"SolverPolicy.k must be an int >= 1, got {k!r}")
+        if stop_on not in ("verify", "solver"):
+            raise ValueError(f"SolverPolicy.stop_on must be 'verify' or 'solver', got {stop_on!r}")
+        self.stop_on = stop_on
         self.solver, self.guess, self.proposer, self.k = solver, guess, proposer, k
         self.shelf = shelf or Shelf()
         self.last_result: SolveResult | None = None
@@ -74,17 +84,22 @@ class SolverPolicy:
         return candidates
 
     def solve(self, instance: Instance) -> SolveResult:
-        """Try the candidates in order; the first found result, or the last failure."""
-        wall = solver_time = 0.0
+        """Try the candidates in order; the first accepted result (see ``stop_on``), else the last."""
+        from bookshelf_env.verify import verify
+
+        start = time.perf_counter()
+        solver_time = 0.0
         result: SolveResult | None = None
         for trial, guess in enumerate(self._candidates(instance), start=1):
             result = self.solver.solve(instance, guess, trial=trial)
-            wall += result.wall_time
             solver_time += result.solver_time
-            if result.found:
+            if self.stop_on == "solver":
+                if result.found:
+                    break
+            elif result.placement is not None and verify(instance, result.placement).success:
                 break
         assert result is not None, "there is at least one candidate"
-        result = replace(result, wall_time=wall, solver_time=solver_time)
+        result = replace(result, wall_time=time.perf_counter() - start, solver_time=solver_time)
         self.last_result = result
         return result
 

@@ -152,3 +152,30 @@ def test_generated_instances_are_solved_from_the_manual_guess(solver):
         result = solver.solve(inst, "manual")
         assert result.found and result.max_violation < 1e-3, (seed, result)
         assert verify(inst, result.placement).feasible
+
+
+def test_policy_tries_candidates_in_rank_order_and_stops_at_the_first_verified():
+    inst = _easy()
+    good = np.vstack([STORED_POSES, [60.0, 35.0, 0.0]])
+    bad = np.vstack([STORED_POSES, [-60.0, 35.0, 0.0]])  # the in-hand book inside book 0
+
+    class Recording:
+        def __init__(self):
+            self.seen = []
+
+        def solve(self, instance, guess, trial=1):
+            self.seen.append(guess)
+            placement = {"bad": bad, "good": good}.get(guess)
+            return SolveResult(placement is not None, placement, 0.0, guess, trial, 0.001, 0.001)
+
+    class Ranked:
+        def propose(self, theta, k):
+            return ["bad", "none", "good", "never"][:k]
+
+    solver = Recording()
+    result = SolverPolicy(solver, proposer=Ranked(), k=4).solve(inst)
+    assert solver.seen == ["bad", "none", "good"]
+    assert result.trials == 3 and verify(inst, result.placement).success
+    assert result.wall_time >= 0.003  # covers the solves (and the verifications)
+    claimed = SolverPolicy(Recording(), proposer=Ranked(), k=4, stop_on="solver").solve(inst)
+    assert claimed.trials == 1 and not verify(inst, claimed.placement).success
