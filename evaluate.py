@@ -64,6 +64,14 @@ def _mpcc(guess: str) -> Callable[[Args, int], Any]:
     return make
 
 
+def _mpcc_constructive(args: Args, size: int):
+    from solvers.constructive import ConstructiveProposer
+    from solvers.mpcc import MPCCSolver
+    from solvers.policy import SolverPolicy
+
+    return SolverPolicy(MPCCSolver(), proposer=ConstructiveProposer(), k=1)
+
+
 METHODS: dict[str, Method] = {
     "constructive": Method("Constructive", "gap, else all upright", "rule", _constructive),
     "mpcc_zero": Method(
@@ -80,6 +88,12 @@ METHODS: dict[str, Method] = {
         _mpcc("manual"),
         needs_before_scene=True,
         paper={0: ("78.25%", "29 ms", "198 ms", "-8620", "1")},
+    ),
+    "mpcc_constructive": Method(
+        "Constructive-guess MPCC (ours)",
+        "constructive placement as the guess; Θ only",
+        "IPOPT",
+        _mpcc_constructive,
     ),
 }
 

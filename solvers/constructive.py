@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from bookshelf_env.geometry import vertices
+from bookshelf_env.geometry import Shelf, vertices
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import objective
 from solvers.result import SolveResult
@@ -85,3 +85,21 @@ class ConstructiveSolver:
             return SolveResult(False, None, None, "no upright arrangement fits", 1, elapsed, elapsed)
         status = "gap" if np.array_equal(placement[:-1], instance.stored_poses) else "all upright"
         return SolveResult(True, placement, objective(instance, placement), status, 1, elapsed, elapsed)
+
+
+class ConstructiveProposer:
+    """Θ alone → the constructive placement, as the one warm start for a solver.
+
+    Needs no training and no before-scene: the instance is rebuilt from Θ. Behind the MPCC it is
+    the method ``mpcc_constructive``.
+    """
+
+    def __init__(self, shelf: Shelf | None = None) -> None:
+        self.shelf = shelf or Shelf()
+
+    def fit(self, data: object = None) -> ConstructiveProposer:
+        return self  # nothing to learn
+
+    def propose(self, theta: np.ndarray, k: int) -> list[np.ndarray]:
+        placement = constructive_placement(Instance.from_theta(theta, self.shelf))
+        return [] if placement is None else [placement]
