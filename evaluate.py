@@ -64,6 +64,72 @@ def _mpcc(guess: str) -> Callable[[Args, int], Any]:
     return make
 
 
+def training_data(args: Args, size: int):
+    """The first ``size`` verified-successful rows (by seed) of the cached MPCC-labelled dataset.
+
+    Data size counts solved training instances, as in the paper. The dataset lives in
+    ``--data-dir/n{N}_mpcc``; missing rows are generated (resumably) on demand.
+    """
+    from learners.base import ArrayData
+    from learners.dataset import GenerationConfig, generate, load
+
+    directory = args.data_dir / f"n{args.n_books}_mpcc"
+    have, rows, rate, shard = 0, 0, 0.6, 50
+    if (directory / "meta.json").exists():
+        shard = json.loads((directory / "meta.json").read_text())["spec"]["shard_size"]
+        data = load(directory, allow_partial=True)
+        have, rows = int(data["success"].sum()), len(data)
+        rate = max(0.2, float(data["success"].mean())) if rows else rate
+    if have < size:
+        n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
+        print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
+        generate(GenerationConfig(n=n, n_books=args.n_books, jobs=args.jobs, shard_size=shard), directory)
+    data = load(directory, allow_partial=True)
+    keep = np.flatnonzero(data["success"])[:size]
+    if len(keep) < size:
+        raise RuntimeError(f"{directory} yields only {len(keep)} solved rows, fewer than {size}")
+    return ArrayData(
+        theta=data["theta"][keep],
+        x=data["x"][keep],
+        binaries=data["binaries"][keep],
+        meta={"directory": str(directory), "seeds": data["seed"][keep]},
+    )
+
+
+def _knn(target: str, backend: str, k: int) -> Callable[[Args, int], Any]:
+    def make(args: Args, size: int):
+        from learners.knn import KNNConfig, KNNProposer
+        from solvers.policy import SolverPolicy
+
+        proposer = KNNProposer(KNNConfig(target=target)).fit(training_data(args, size))
+        return SolverPolicy(_backend(backend), proposer=proposer, k=k)
+
+    return make
+
+
+def _coco(args: Args, size: int):
+    from learners.coco import CoCoConfig, CoCoProposer
+    from solvers.policy import SolverPolicy
+
+    path = args.data_dir / "learners" / f"coco_n{args.n_books}_{size}"
+    if (path / "meta.json").exists():
+        proposer = CoCoProposer.load(path, n_books=args.n_books)
+    else:
+        proposer = CoCoProposer(CoCoConfig()).fit(training_data(args, size), progress=True)
+        proposer.save(path)
+    return SolverPolicy(_backend("pinned_qp"), proposer=proposer, k=10)
+
+
+def _backend(name: str):
+    if name == "mpcc":
+        from solvers.mpcc import MPCCSolver
+
+        return MPCCSolver()
+    from solvers.pinned_qp import PinnedQP
+
+    return PinnedQP()
+
+
 def _mpcc_constructive(args: Args, size: int):
     from solvers.constructive import ConstructiveProposer
     from solvers.mpcc import MPCCSolver
@@ -94,6 +160,38 @@ METHODS: dict[str, Method] = {
         "constructive placement as the guess; Θ only",
         "IPOPT",
         _mpcc_constructive,
+    ),
+    "knn_mpcc": Method(
+        "Data-driven MPCC",
+        "KNN top 3",
+        "IPOPT",
+        _knn("x", "mpcc", 3),
+        data_driven=True,
+        paper={
+            100: ("93.25%", "61 ms", "257 ms", "-7982", "1.27"),
+            500: ("97.75%", "30 ms", "128 ms", "-8492", "1.05"),
+            1000: ("99.40%", "28 ms", "110 ms", "-8506", "1.02"),
+        },
+    ),
+    "knn_miqp": Method(
+        "Data-driven MIQP",
+        "KNN top 10",
+        "pinned QP",
+        _knn("binaries", "pinned_qp", 10),
+        data_driven=True,
+        paper={},  # the paper: "similar to CoCo", no numbers
+    ),
+    "coco_miqp": Method(
+        "Data-driven MIQP",
+        "CoCo top 10",
+        "pinned QP",
+        _coco,
+        data_driven=True,
+        paper={
+            15000: ("94.50%", "65 ms", "190 ms", "-8637", "4.85"),
+            30000: ("95.50%", "45 ms", "182 ms", "-8631", "3.85"),
+            80000: ("98.75%", "16 ms", "174 ms", "-8607", "2.57"),
+        },
     ),
 }
 
@@ -216,14 +314,25 @@ def record(method: str, size: int, seed: int, inst: Instance, result: SolveResul
     }
 
 
+CHUNK = 5  # instances per unit of work: the granularity of progress and of resuming
+_SOLVERS: dict[tuple[str, int], Any] = {}  # per process: each (method, size) is built once
+
+
+def solver_for(args: Args, method: str, size: int):
+    """The method's solver (or policy) for ``size``, built once per process."""
+    key = (method, size)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = METHODS[method].make(args, size)
+    return _SOLVERS[key]
+
+
 def _run_chunk(job: tuple[Args, str, int, list[tuple[int, dict]]]) -> list[dict]:
     args, method, size, items = job
-    spec = METHODS[method]
-    solver = spec.make(args, size)
+    solver = solver_for(args, method, size)
     out = []
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
-        out.append(record(method, size, seed, inst, solver.solve(inst), spec.solver))
+        out.append(record(method, size, seed, inst, solver.solve(inst), METHODS[method].solver))
     return out
 
 
@@ -259,8 +368,9 @@ def run(args: Args) -> list[dict]:
             continue
         for size in args.sizes if spec.data_driven else (0,):
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s) not in done]
-            chunk = max(1, -(-len(todo) // args.jobs))
-            jobs += [(args, method, size, todo[k : k + chunk]) for k in range(0, len(todo), chunk)]
+            if todo and spec.data_driven:
+                solver_for(args, method, size)  # data and learners are made (and cached) here, once
+            jobs += [(args, method, size, todo[k : k + CHUNK]) for k in range(0, len(todo), CHUNK)]
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
         if args.jobs == 1:

@@ -66,3 +66,21 @@ def test_unknown_methods_are_refused_with_the_list():
 
     with pytest.raises(ValueError, match="available"):
         evaluate.parse_args(["--methods", "nope"])
+
+
+def test_a_data_driven_method_makes_its_training_data_on_demand(tmp_path):
+    data_dir = tmp_path / "data"
+    out = tmp_path / "eval"
+    argv = ["--methods", "knn_mpcc", "--sizes", "2", "--n-test", "2", "--data-dir", str(data_dir),
+            "--out", str(out)]  # fmt: skip
+    from learners.dataset import GenerationConfig, generate
+
+    generate(GenerationConfig(n=4, shard_size=2, jobs=1, progress=False), data_dir / "n3_mpcc")
+    evaluate.main(argv)
+    records = _records(out / "results.jsonl")
+    assert {(r["method"], r["data_size"]) for r in records} == {("knn_mpcc", 2)}
+    assert all(1 <= r["trials"] <= 2 for r in records)  # at most 2 distinct neighbours exist
+    for rec in records:
+        inst = Instance.from_dict(rec["instance"])
+        if rec["placement"] is not None:
+            assert rec["verified_success"] == verify(inst, np.array(rec["placement"])).success
