@@ -414,7 +414,7 @@ SUMMARY_COLUMNS = [
 ]
 
 
-def summarise(records: list[dict]) -> list[dict]:
+def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
     """One row per (method, data size). Times, objective and trials are over verified successes."""
     rows = []
     keys = sorted(
@@ -423,7 +423,8 @@ def summarise(records: list[dict]) -> list[dict]:
     for method, size in keys:
         recs = [r for r in records if r["method"] == method and r["data_size"] == size]
         ok = [r for r in recs if r["verified_success"]]
-        paper = METHODS[method].paper.get(size, ("",) * 5)
+        # The paper's Table I is for N = 3 only.
+        paper = METHODS[method].paper.get(size, ("",) * 5) if n_books == 3 else ("",) * 5
         rows.append(
             {
                 "method": method,
@@ -546,7 +547,7 @@ def write_plots(records: list[dict], args: Args) -> None:
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     records = run(args)
-    rows = summarise(records)
+    rows = summarise(records, args.n_books)
     table = write_summary(rows, args)
     write_plots(records, args)
     print(table)
