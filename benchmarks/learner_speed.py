@@ -1,0 +1,65 @@
+"""Learner speed: KNN query time and CoCo inference time per instance, on a labelled dataset.
+
+    python benchmarks/learner_speed.py --data runs/data/n3_mpcc --coco runs/data/learners/coco_n3_1000
+
+Targets (issue 5): KNN query ≤ 0.2 ms, CoCo inference ≤ 1 ms per instance. The CoCo artifact is
+trained with ``evaluate.py`` (or ``train.py fit``) beforehand; without ``--coco`` only KNN is timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from learners.base import ArrayData
+from learners.dataset import load
+from learners.knn import KNNConfig, KNNProposer
+
+
+def _time_per_call(fn, queries: np.ndarray, repeat: int = 3) -> tuple[float, float]:
+    """Median and p99 of per-call times in ms over the queries (best of ``repeat`` passes)."""
+    best = None
+    for _ in range(repeat):
+        times = []
+        for q in queries:
+            t0 = time.perf_counter()
+            fn(q)
+            times.append((time.perf_counter() - t0) * 1e3)
+        times = np.array(times)
+        best = times if best is None or np.median(times) < np.median(best) else best
+    return float(np.median(best)), float(np.percentile(best, 99))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--data", type=Path, default=Path("runs/data/n3_mpcc"))
+    parser.add_argument("--coco", type=Path, default=None, help="a saved CoCo artifact to time")
+    parser.add_argument("--queries", type=int, default=500)
+    args = parser.parse_args()
+    data = load(args.data, allow_partial=True)
+    keep = np.flatnonzero(data["success"])
+    train = ArrayData(theta=data["theta"][keep], x=data["x"][keep], binaries=data["binaries"][keep])
+    rng = np.random.default_rng(0)
+    queries = train.theta[rng.integers(0, len(keep), args.queries)] + rng.normal(0, 1.0, (args.queries, 17))
+    print(f"library: {len(keep)} solved instances from {args.data}")
+    print("| learner | k | median ms | p99 ms |\n|---|---|---|---|")
+    for target, k in (("x", 3), ("binaries", 10)):
+        knn = KNNProposer(KNNConfig(target=target)).fit(train)
+        med, p99 = _time_per_call(lambda q, knn=knn, k=k: knn.propose(q, k), queries)
+        print(f"| KNN ({target}) | {k} | {med:.3f} | {p99:.3f} |")
+    if args.coco is not None:
+        from learners.coco import CoCoProposer
+
+        coco = CoCoProposer.load(args.coco)
+        med, p99 = _time_per_call(lambda q: coco.propose(q, 10), queries)
+        name = f"CoCo ({coco.n_strategies} strategies, hidden {coco.config.hidden})"
+        print(f"| {name} | 10 | {med:.3f} | {p99:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
