@@ -32,6 +32,16 @@ from bookshelf_env import GeneratorConfig, Instance, sample_instance, verify
 from solvers.result import SolveResult
 
 TEST_SEED_OFFSET = 1_000_000  # test instances use seeds from here; training data stays below
+# --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
+QUICK_METHODS = (
+    "constructive",
+    "mpcc_zero",
+    "mpcc_manual",
+    "mpcc_constructive",
+    "admm",
+    "knn_mpcc",
+    "knn_miqp",
+)
 
 
 @dataclass(frozen=True)
@@ -130,6 +140,20 @@ def _backend(name: str):
     return PinnedQP()
 
 
+def _admm(args: Args, size: int):
+    from solvers.admm import ADMMSolver
+    from solvers.policy import SolverPolicy
+
+    return SolverPolicy(ADMMSolver(), guess="manual")
+
+
+def _bonmin(args: Args, size: int):
+    from solvers.bonmin import BonminSolver
+    from solvers.policy import SolverPolicy
+
+    return SolverPolicy(BonminSolver(), guess="manual")
+
+
 def _mpcc_constructive(args: Args, size: int):
     from solvers.constructive import ConstructiveProposer
     from solvers.mpcc import MPCCSolver
@@ -160,6 +184,21 @@ METHODS: dict[str, Method] = {
         "constructive placement as the guess; Θ only",
         "IPOPT",
         _mpcc_constructive,
+    ),
+    "admm": Method(
+        "ADMM",
+        "ADMM for MINLP, manual guess",
+        "SCIP+IPOPT",
+        _admm,
+        needs_before_scene=True,
+        paper={0: ("96.5%", "260 ms", "1.29 s", "-7250", "4.73")},
+    ),
+    "bonmin": Method(
+        "Bonmin (B-BB)",
+        "exact MIBLP, manual guess",
+        "Bonmin",
+        _bonmin,
+        needs_before_scene=True,
     ),
     "knn_mpcc": Method(
         "Data-driven MPCC",
@@ -257,6 +296,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     if ns["quick"]:
         ns["n_test"] = min(ns["n_test"], 20)
         ns["sizes"] = (100,)
+        ns["methods"] = ns["methods"] or QUICK_METHODS
     return Args(**ns)
 
 

@@ -167,7 +167,7 @@ class MPCCSolver:
 
     def initial_guess(self, instance: Instance, guess: Guess = "manual") -> np.ndarray:
         """x0 for ``guess``: a name in GUESS_NAMES, an (N+1, 3) placement, an x, or a SolveResult."""
-        return _initial_guess(self.model_for(instance), instance, guess)
+        return initial_guess_vector(self.model_for(instance), instance, guess)
 
     def solve(self, instance: Instance, guess: Guess = "manual", trial: int = 1) -> SolveResult:
         """Solve the MPCC for ``instance`` from ``guess``; a failed solve has found=False.
@@ -184,7 +184,7 @@ class MPCCSolver:
         theta = instance.theta
         if not np.all(np.isfinite(theta)):
             raise ValueError(f"instance Θ contains NaN or inf: {theta}")
-        x0 = np.clip(_initial_guess(model, instance, guess), built.lbx, built.ubx)
+        x0 = np.clip(initial_guess_vector(model, instance, guess), built.lbx, built.ubx)
         args: dict[str, Any] = dict(
             x0=x0, p=theta, lbx=built.lbx, ubx=built.ubx, lbg=built.lbg, ubg=built.ubg
         )
@@ -229,7 +229,8 @@ class MPCCSolver:
         )
 
 
-def _initial_guess(model: BookshelfModel, instance: Instance, guess: Guess) -> np.ndarray:
+def initial_guess_vector(model: BookshelfModel, instance: Instance, guess: Guess) -> np.ndarray:
+    """x0 in ``model``'s layout for any guess the solvers accept (name, placement, x, SolveResult)."""
     if isinstance(guess, SolveResult):
         if guess.x is None:
             raise ValueError("a SolveResult used as a guess must carry its solution vector x")
