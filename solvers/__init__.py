@@ -12,25 +12,30 @@
 - :mod:`solvers.constructive`: the rule-based baseline.
 """
 
-from solvers.admm import ADMMSettings, ADMMSolver
-from solvers.bonmin import BonminSettings, BonminSolver
-from solvers.model import FAMILIES, BookshelfModel, Layout, ModelConfig, Row
-from solvers.mpcc import MPCCSettings, MPCCSolver
-from solvers.policy import SolverPolicy
-from solvers.result import SolveResult
+import importlib
 
-__all__ = [
-    "ADMMSettings",
-    "ADMMSolver",
-    "BonminSettings",
-    "BonminSolver",
-    "FAMILIES",
-    "BookshelfModel",
-    "Layout",
-    "MPCCSettings",
-    "MPCCSolver",
-    "ModelConfig",
-    "Row",
-    "SolveResult",
-    "SolverPolicy",
-]
+# Public names and their modules, imported on first use: ``import solvers`` stays light, and
+# SCIP or casadi load only when a solver that needs them is touched.
+_EXPORTS = {
+    "ADMMSettings": "solvers.admm",
+    "ADMMSolver": "solvers.admm",
+    "BonminSettings": "solvers.bonmin",
+    "BonminSolver": "solvers.bonmin",
+    "FAMILIES": "solvers.model",
+    "BookshelfModel": "solvers.model",
+    "Layout": "solvers.model",
+    "ModelConfig": "solvers.model",
+    "Row": "solvers.model",
+    "MPCCSettings": "solvers.mpcc",
+    "MPCCSolver": "solvers.mpcc",
+    "SolverPolicy": "solvers.policy",
+    "SolveResult": "solvers.result",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'solvers' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)
