@@ -408,8 +408,8 @@ def run(args: Args) -> list[dict]:
             continue
         for size in args.sizes if spec.data_driven else (0,):
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s) not in done]
-            if todo and spec.data_driven:
-                solver_for(args, method, size)  # data and learners are made (and cached) here, once
+            if todo and spec.data_driven and args.jobs > 1:
+                solver_for(args, method, size)  # data and learners are made (and cached) once, here
             jobs += [(args, method, size, todo[k : k + CHUNK]) for k in range(0, len(todo), CHUNK)]
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:

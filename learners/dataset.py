@@ -1,0 +1,427 @@
+"""Offline ground-truth data: solve many instances, store Θ, solutions, binaries and verdicts.
+
+Collect (MIPLearn's first step): for each seed s, ``sample_instance(default_rng(s))``, label it,
+and store one row: seed, Θ, the model solution x, the placement, the 130-vector of binaries
+(:mod:`solvers.miqp` layout), objective, solver status and time, the verify verdict (success,
+feasible, stable, violation kinds) and the pinned QP of the label (found, objective, time).
+
+Labels: ``"mpcc"`` (default): the exact MPCC solved from the manual guess (IPOPT, tens of ms),
+mapped to modes and first-match sections; ``"miqp"``: the full MIQP with SCIP (about 1 s with its
+MPCC start, much more without). Which one gives feasible pinned QPs more often is measured in
+benchmarks/miqp_results.md.
+
+Storage: a directory with ``meta.json`` (format version, generator / model / grid / solver
+settings, seed range, shard size) and shards ``shard_<first seed>_<count>.npz``, each written to a
+temporary file and renamed (``os.replace``), so a run killed midway resumes with no row lost or
+duplicated: shard k always covers the same seeds. Loading a directory written with other
+settings, or another format version, raises :class:`DatasetMismatchError`.
+
+Seeds: training data uses seeds from 0 upward; test sets start at ``TEST_SEED_OFFSET`` (evaluate.py)
+and a generated range may not cross it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+FORMAT_VERSION = 1
+TEST_SEED_OFFSET = 1_000_000  # = evaluate.TEST_SEED_OFFSET (tested); training seeds stay below
+LABELS = ("mpcc", "miqp")
+BACKENDS = ("process", "ray")
+
+
+class DatasetMismatchError(ValueError):
+    """A stored dataset was written with another format version or other settings."""
+
+
+@dataclass(frozen=True)
+class GenerationConfig:
+    """What to generate; everything except ``n``, ``jobs``, ``backend`` and ``max_shards`` is the spec."""
+
+    n: int = 1000  # rows (instances), seeds seed_start .. seed_start + n − 1
+    n_books: int = 3  # N stored books
+    label: Literal["mpcc", "miqp"] = "mpcc"
+    seed_start: int = 0
+    shard_size: int = 50  # rows per shard file
+    jobs: int = 2  # worker processes (or Ray CPUs)
+    backend: Literal["process", "ray"] = "process"
+    miqp_time_limit: float = 60.0  # s, per instance when label == "miqp"
+    max_shards: int | None = None  # stop after writing this many new shards (tests, budgets)
+    progress: bool = True  # tqdm bar
+
+    def __post_init__(self) -> None:
+        for name in ("n", "n_books", "shard_size", "jobs"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"GenerationConfig.{name} must be an int >= 1, got {v!r}")
+        if not isinstance(self.seed_start, int) or self.seed_start < 0:
+            raise ValueError(f"GenerationConfig.seed_start must be an int >= 0, got {self.seed_start!r}")
+        if self.seed_start < TEST_SEED_OFFSET < self.seed_start + self.n:
+            raise ValueError(
+                f"seeds {self.seed_start}..{self.seed_start + self.n - 1} cross TEST_SEED_OFFSET = "
+                f"{TEST_SEED_OFFSET}: training seeds must stay below it and test seeds at or above it"
+            )
+        if self.label not in LABELS:
+            raise ValueError(f"GenerationConfig.label must be one of {LABELS}, got {self.label!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"GenerationConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if not np.isfinite(self.miqp_time_limit) or self.miqp_time_limit <= 0:
+            raise ValueError(
+                f"GenerationConfig.miqp_time_limit must be positive, got {self.miqp_time_limit!r}"
+            )
+        if self.max_shards is not None and (not isinstance(self.max_shards, int) or self.max_shards < 0):
+            raise ValueError(
+                f"GenerationConfig.max_shards must be None or an int >= 0, got {self.max_shards!r}"
+            )
+
+    def spec(self) -> dict[str, Any]:
+        """The settings a stored dataset must share to be resumed or loaded."""
+        from bookshelf_env import GeneratorConfig
+        from solvers.miqp import GridConfig, MIQPSettings
+        from solvers.model import ModelConfig
+        from solvers.mpcc import MPCCSettings
+        from solvers.pinned_qp import PinnedQPSettings
+
+        spec: dict[str, Any] = {
+            "format_version": FORMAT_VERSION,
+            "n_books": self.n_books,
+            "label": self.label,
+            "seed_start": self.seed_start,
+            "shard_size": self.shard_size,
+            "generator": _jsonable(asdict(GeneratorConfig(n_books=self.n_books))),
+            "model": _jsonable(asdict(ModelConfig())),
+            "grid": _jsonable(asdict(GridConfig())),
+            "mpcc": _jsonable(asdict(MPCCSettings())),
+            "pinned_qp": _jsonable(asdict(PinnedQPSettings())),
+        }
+        if self.label == "miqp":
+            spec["miqp"] = _jsonable(asdict(MIQPSettings(time_limit=self.miqp_time_limit)))
+        return spec
+
+
+def _jsonable(value: Any) -> Any:
+    """A JSON round-trip-stable view (tuples become lists, numbers stay numbers)."""
+    return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+@dataclass(frozen=True)
+class ShardJob:
+    """One shard: seeds first .. first + count − 1."""
+
+    first: int
+    count: int
+    n_books: int
+    label: str
+    miqp_time_limit: float
+    directory: str
+
+    @property
+    def name(self) -> str:
+        return f"shard_{self.first:08d}_{self.count:05d}.npz"
+
+
+def plan(config: GenerationConfig, directory: str | Path) -> list[ShardJob]:
+    """All shards of the dataset (done or not), in seed order."""
+    jobs = []
+    for first in range(config.seed_start, config.seed_start + config.n, config.shard_size):
+        count = min(config.shard_size, config.seed_start + config.n - first)
+        jobs.append(
+            ShardJob(first, count, config.n_books, config.label, config.miqp_time_limit, str(directory))
+        )
+    return jobs
+
+
+# ---- the worker side: solvers live once per process ----
+_SOLVERS: dict[str, Any] = {}
+
+
+def _solvers(label: str, miqp_time_limit: float) -> dict[str, Any]:
+    if not _SOLVERS:
+        from solvers.mpcc import MPCCSolver
+        from solvers.pinned_qp import PinnedQP
+
+        _SOLVERS["mpcc"] = MPCCSolver()
+        _SOLVERS["pinned"] = PinnedQP()
+    if label == "miqp" and "miqp" not in _SOLVERS:
+        from solvers.miqp import MIQPSettings, MIQPSolver
+
+        _SOLVERS["miqp"] = MIQPSolver(MIQPSettings(time_limit=miqp_time_limit))
+    return _SOLVERS
+
+
+def label_instance(
+    seed: int, n_books: int, label: str = "mpcc", miqp_time_limit: float = 60.0
+) -> dict[str, Any]:
+    """Generate and label the instance of ``seed``: one dataset row."""
+    from bookshelf_env import GeneratorConfig, sample_instance, verify
+
+    s = _solvers(label, miqp_time_limit)
+    instance = sample_instance(np.random.default_rng(seed), GeneratorConfig(n_books=n_books))
+    pinned = s["pinned"]
+    layout = pinned.binary_layout(instance)
+    n_vars = layout.model.layout.n_vars
+    start = time.perf_counter()
+    res = s["miqp"].solve(instance) if label == "miqp" else s["mpcc"].solve(instance, "manual")
+    solve_time = time.perf_counter() - start
+    x = res.x if res.x is not None else np.full(n_vars, np.nan)
+    if label == "miqp" and res.binaries is not None:
+        bits = res.binaries
+    elif res.x is not None:
+        bits = layout.encode(res.x)
+    else:
+        bits = np.zeros(layout.n_bits, dtype=np.int8)
+    placement = res.placement if res.placement is not None else np.full((n_books + 1, 3), np.nan)
+    verdict = verify(instance, res.placement) if res.placement is not None else None
+    qp = pinned.solve(instance, bits) if res.x is not None else None
+    return {
+        "seed": seed,
+        "theta": instance.theta,
+        "x": x,
+        "placement": placement,
+        "binaries": np.asarray(bits, dtype=np.int8),
+        "objective": np.nan if res.objective is None else res.objective,
+        "found": res.found,
+        "status": res.status,
+        "solve_time": solve_time,
+        "success": bool(verdict and verdict.success),
+        "feasible": bool(verdict and verdict.feasible),
+        "stable": bool(verdict and verdict.stable),
+        "violations": ",".join(sorted(verdict.kinds())) if verdict else "not_found",
+        "pinned_found": bool(qp and qp.found),
+        "pinned_objective": np.nan if qp is None or qp.objective is None else qp.objective,
+        "pinned_time": np.nan if qp is None else qp.wall_time,
+    }
+
+
+COLUMNS = (
+    "seed",
+    "theta",
+    "x",
+    "placement",
+    "binaries",
+    "objective",
+    "found",
+    "status",
+    "solve_time",
+    "success",
+    "feasible",
+    "stable",
+    "violations",
+    "pinned_found",
+    "pinned_objective",
+    "pinned_time",
+)
+
+
+def solve_shard(job: ShardJob) -> tuple[str, int, float]:
+    """Label a shard's seeds and write it atomically; returns (name, rows, seconds)."""
+    start = time.perf_counter()
+    rows = [
+        label_instance(seed, job.n_books, job.label, job.miqp_time_limit)
+        for seed in range(job.first, job.first + job.count)
+    ]
+    arrays = {c: np.array([r[c] for r in rows]) for c in COLUMNS}
+    final = Path(job.directory) / job.name
+    tmp = final.with_name(f".tmp-{os.getpid()}-{job.name}")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, final)
+    return job.name, len(rows), time.perf_counter() - start
+
+
+# ---- the driver ----
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _check_spec(stored: dict[str, Any], wanted: dict[str, Any], where: Path) -> None:
+    if stored.get("format_version") != wanted["format_version"]:
+        raise DatasetMismatchError(
+            f"{where} has dataset format version {stored.get('format_version')!r}; this code reads "
+            f"version {wanted['format_version']}: regenerate it into a new directory"
+        )
+    diff = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
+    if diff:
+        details = "; ".join(f"{k}: stored {stored.get(k)!r} vs wanted {wanted.get(k)!r}" for k in diff)
+        raise DatasetMismatchError(f"{where} was generated with other settings ({details})")
+
+
+def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[str, int, float]]:
+    if config.backend == "ray":
+        try:
+            import ray
+        except ImportError as e:
+            raise ImportError(
+                "the ray backend needs Ray: pip install 'bookplace[cluster]' (or pip install ray)"
+            ) from e
+        started_here = not ray.is_initialized()
+        if started_here:
+            ray.init(num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
+        try:
+            remote = ray.remote(num_cpus=1)(solve_shard)
+            pending = [remote.remote(job) for job in todo]
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(done[0])
+        finally:
+            if started_here:
+                ray.shutdown()
+        return
+    if config.jobs == 1:
+        for job in todo:
+            yield solve_shard(job)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = multiprocessing.get_context("spawn")  # no forked casadi / pymunk state
+    with ProcessPoolExecutor(max_workers=config.jobs, mp_context=ctx) as pool:
+        futures = [pool.submit(solve_shard, job) for job in todo]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+
+def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
+    """Generate (or resume) the dataset in ``directory``; returns a summary.
+
+    Raises:
+        DatasetMismatchError: ``directory`` holds a dataset generated with other settings.
+    """
+    from tqdm import tqdm
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    meta_path = directory / "meta.json"
+    spec = config.spec()
+    if meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+        _check_spec(meta["spec"], spec, directory)
+    meta = {
+        "spec": spec,
+        "n": config.n,
+        "git_commit": _git_commit(),
+        "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    tmp = meta_path.with_name(".tmp-meta.json")
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, meta_path)
+    jobs = plan(config, directory)
+    todo = [j for j in jobs if not (directory / j.name).exists()]
+    if config.max_shards is not None:
+        todo = todo[: config.max_shards]
+    start = time.perf_counter()
+    rows = 0
+    bar = tqdm(
+        total=config.n,
+        initial=config.n - sum(j.count for j in jobs if not (directory / j.name).exists()),
+        disable=not config.progress,
+        desc=f"labels ({config.label})",
+        unit="inst",
+    )
+    with bar:
+        for _, count, _ in _run_jobs(config, todo):
+            rows += count
+            bar.update(count)
+    elapsed = time.perf_counter() - start
+    done = sum(1 for j in jobs if (directory / j.name).exists())
+    return {
+        "rows_written": rows,
+        "seconds": elapsed,
+        "rows_per_s": rows / elapsed if elapsed > 0 else 0.0,
+        "shards_done": done,
+        "shards_total": len(jobs),
+        "complete": done == len(jobs),
+    }
+
+
+@dataclass
+class Dataset:
+    """A loaded dataset: column arrays in seed order, and its meta."""
+
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.columns.get("seed", ()))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+
+def load(
+    directory: str | Path, expect: GenerationConfig | None = None, allow_partial: bool = False
+) -> Dataset:
+    """Load the shards of ``directory`` in seed order.
+
+    Args:
+        expect: if given, the stored spec must equal ``expect.spec()``.
+        allow_partial: load the shards present even if some are missing.
+
+    Raises:
+        DatasetMismatchError: wrong format version, other settings, or missing shards.
+        FileNotFoundError: no meta.json.
+    """
+    directory = Path(directory)
+    meta_path = directory / "meta.json"
+    if not meta_path.exists():
+        raise FileNotFoundError(f"{directory} holds no dataset (no meta.json)")
+    meta = json.loads(meta_path.read_text())
+    spec = meta.get("spec", {})
+    if spec.get("format_version") != FORMAT_VERSION:
+        raise DatasetMismatchError(
+            f"{directory} has dataset format version {spec.get('format_version')!r}; this code reads "
+            f"version {FORMAT_VERSION}: regenerate it"
+        )
+    if expect is not None:
+        _check_spec(spec, expect.spec(), directory)
+    cfg = GenerationConfig(
+        n=meta["n"],
+        n_books=spec["n_books"],
+        label=spec["label"],
+        seed_start=spec["seed_start"],
+        shard_size=spec["shard_size"],
+        progress=False,
+    )
+    parts: dict[str, list[np.ndarray]] = {c: [] for c in COLUMNS}
+    missing = []
+    for job in plan(cfg, directory):
+        path = directory / job.name
+        if not path.exists():
+            missing.append(job.name)
+            continue
+        with np.load(path, allow_pickle=False) as data:
+            for c in COLUMNS:
+                parts[c].append(data[c])
+    if missing and not allow_partial:
+        raise DatasetMismatchError(
+            f"{directory} is incomplete: {len(missing)} of {len(missing) + len(parts['seed'])} shards "
+            "missing "
+            f"(resume with train.py generate, or load(..., allow_partial=True))"
+        )
+    columns = {c: np.concatenate(v) if v else np.empty(0) for c, v in parts.items()}
+    return Dataset(columns, meta)

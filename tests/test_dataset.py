@@ -1,0 +1,128 @@
+"""Offline data generation: rows, atomic shards, exact resume after a kill, spec checks, CLI."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from learners.dataset import (
+    FORMAT_VERSION,
+    TEST_SEED_OFFSET,
+    DatasetMismatchError,
+    GenerationConfig,
+    generate,
+    load,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tiny(**kw) -> GenerationConfig:
+    base = dict(n=3, shard_size=2, jobs=1, progress=False)
+    base.update(kw)
+    return GenerationConfig(**base)
+
+
+def test_test_seed_offset_matches_evaluate():
+    import evaluate
+
+    assert TEST_SEED_OFFSET == evaluate.TEST_SEED_OFFSET
+
+
+def test_training_seeds_may_not_cross_into_test_seeds():
+    with pytest.raises(ValueError, match="TEST_SEED_OFFSET"):
+        GenerationConfig(n=10, seed_start=TEST_SEED_OFFSET - 5)
+    GenerationConfig(n=10, seed_start=TEST_SEED_OFFSET)  # a test set is fine
+
+
+def test_generate_then_load_has_one_row_per_seed(tmp_path):
+    summary = generate(tiny(), tmp_path)
+    assert summary["complete"] and summary["rows_written"] == 3
+    data = load(tmp_path, expect=tiny())
+    assert list(data["seed"]) == [0, 1, 2]
+    assert data["theta"].shape == (3, 17) and data["binaries"].shape == (3, 130)
+    assert data["x"].shape[0] == 3 and data["placement"].shape == (3, 4, 3)
+    assert set(np.unique(data["binaries"])) <= {0, 1}
+    assert data["success"].dtype == bool and data["violations"].dtype.kind == "U"
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["spec"]["format_version"] == FORMAT_VERSION and "git_commit" in meta
+
+
+def test_a_stopped_run_resumes_with_exactly_the_requested_rows(tmp_path):
+    first = generate(tiny(n=5, max_shards=1), tmp_path)
+    assert first["rows_written"] == 2 and not first["complete"]
+    with pytest.raises(DatasetMismatchError, match="incomplete"):
+        load(tmp_path)
+    assert len(load(tmp_path, allow_partial=True)) == 2
+    second = generate(tiny(n=5), tmp_path)
+    assert second["rows_written"] == 3 and second["complete"]
+    data = load(tmp_path)
+    assert list(data["seed"]) == [0, 1, 2, 3, 4]
+    assert not list(tmp_path.glob(".tmp-*"))
+
+
+def test_a_killed_process_resumes_with_nothing_lost_or_duplicated(tmp_path):
+    cmd = [
+        sys.executable,
+        str(ROOT / "train.py"),
+        "generate",
+        "--n",
+        "6",
+        "--shard-size",
+        "2",
+        "--jobs",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while not list(tmp_path.glob("shard_*.npz")) and time.time() < deadline:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert 1 <= len(list(tmp_path.glob("shard_*.npz"))) < 3
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=120)
+    data = load(tmp_path)
+    assert list(data["seed"]) == list(range(6))
+
+
+def test_other_settings_or_version_fail_clearly(tmp_path):
+    generate(tiny(n=2), tmp_path)
+    with pytest.raises(DatasetMismatchError, match="label"):
+        generate(tiny(n=2, label="miqp"), tmp_path)
+    with pytest.raises(DatasetMismatchError, match="shard_size"):
+        load(tmp_path, expect=tiny(n=2, shard_size=1))
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    meta["spec"]["format_version"] = FORMAT_VERSION + 1
+    (tmp_path / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(DatasetMismatchError, match="format version"):
+        load(tmp_path)
+
+
+def test_cli_rejects_bad_arguments_with_a_message(tmp_path):
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), "generate", "--n", "0", "--out", str(tmp_path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 2 and "GenerationConfig.n" in out.stderr
+
+
+@pytest.mark.slow
+def test_ray_backend_writes_the_same_rows(tmp_path):
+    pytest.importorskip("ray")
+    generate(tiny(n=2, backend="ray", jobs=1), tmp_path / "ray")
+    generate(tiny(n=2), tmp_path / "proc")
+    a, b = load(tmp_path / "ray"), load(tmp_path / "proc")
+    np.testing.assert_array_equal(a["binaries"], b["binaries"])
+    np.testing.assert_allclose(a["objective"], b["objective"], rtol=1e-6)

@@ -1,0 +1,102 @@
+"""The pinned QP: fixed pattern, feasible own labels, infeasible foreign ones, backend agreement."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from bookshelf_env import verify
+from solvers.mpcc import MPCCSolver
+from solvers.pinned_qp import PinnedQP, PinnedQPSettings
+from solvers.polish import ExactPolisher
+
+
+@pytest.fixture(scope="module")
+def labelled(instances):
+    mpcc = MPCCSolver()
+    layout = PinnedQP().binary_layout(instances[0])
+    out = []
+    for inst in instances[:8]:
+        r = mpcc.solve(inst, "manual")
+        out.append((inst, layout.encode(r.x), r))
+    return out
+
+
+def test_own_mpcc_label_gives_a_feasible_qp_and_polish_restores_exactness(labelled):
+    qp, polisher = PinnedQP(), ExactPolisher()
+    inst, bits, mpcc = labelled[1]
+    res = qp.solve(inst, bits)
+    assert res.found and res.status == "solved" and res.extras["qp_residual"] < 1e-4
+    assert res.placement.shape == (4, 3)
+    polished = polisher.polish(inst, res.x)
+    assert polished.found and polished.max_violation < 1e-5
+    assert verify(inst, polished.placement).feasible
+    assert polished.objective == pytest.approx(mpcc.objective, abs=1.0)
+
+
+def test_optional_polish_is_reported_beside_the_raw_point(labelled):
+    inst, bits, _ = labelled[3]
+    res = PinnedQP(PinnedQPSettings(polish=True)).solve(inst, bits)
+    assert res.found and "polished" in res.extras
+    polished = res.extras["polished"]
+    assert polished.found and polished.max_violation < 1e-5
+    assert not np.allclose(polished.placement, res.placement)  # the raw QP point is kept as is
+
+
+def test_both_product_forms_and_backends_agree(labelled):
+    inst, bits, _ = labelled[2]
+    objs = []
+    for backend, form in (
+        ("piqp", "corners"),
+        ("piqp", "envelope"),
+        ("osqp", "envelope"),
+        ("qpsolvers:clarabel", "corners"),
+    ):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = PinnedQP(PinnedQPSettings(backend=backend, product_form=form)).solve(inst, bits)
+        assert res.found, (backend, form, res.status)
+        objs.append(res.objective)
+    assert np.ptp(objs) < 1e-2
+
+
+def test_foreign_labels_are_detected_infeasible_and_backends_agree(labelled):
+    piqp = PinnedQP()
+    clarabel = PinnedQP(PinnedQPSettings(backend="qpsolvers:clarabel"))
+    inst = labelled[0][0]
+    verdicts = []
+    for _, bits, _ in labelled[1:]:
+        a = piqp.solve(inst, bits)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            b = clarabel.solve(inst, bits)
+        assert a.found == b.found
+        verdicts.append(a.found)
+        if not a.found:
+            assert a.placement is None and a.status == "primal_infeasible"
+    assert not all(verdicts), "some foreign label must be infeasible"
+
+
+def test_one_backend_object_is_kept_and_updated(labelled):
+    qp = PinnedQP()
+    for inst, bits, _ in labelled[:4]:
+        qp.solve(inst, bits)
+    assert len(qp._backends) == 1
+
+
+def test_modes_that_are_not_one_hot_are_rejected_without_a_solve(labelled):
+    inst, bits, _ = labelled[0]
+    bad = bits.copy()
+    bad[:5] = 0
+    res = PinnedQP().solve(inst, bad)
+    assert not res.found and res.status == "invalid_modes"
+
+
+def test_bad_inputs_raise(labelled):
+    inst, bits, _ = labelled[0]
+    with pytest.raises(ValueError, match="shape"):
+        PinnedQP().solve(inst, bits[:-1])
+    with pytest.raises(ValueError, match="0/1"):
+        PinnedQP().solve(inst, bits * 2)
+    with pytest.raises(ValueError, match="backend"):
+        PinnedQPSettings(backend="gurobi")

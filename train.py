@@ -1,0 +1,113 @@
+"""Offline data generation and learner training from the command line (CleanRL-style script).
+
+    python train.py generate --n 5000 --out runs/data/n3_mpcc            # MPCC labels, 2 processes
+    python train.py generate --n 200 --label miqp --out runs/data/n3_miqp  # full-MIQP labels (slow)
+    python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
+
+Each subcommand has one frozen dataclass of arguments; every field is a flag (``--field-name``)
+with its comment as help. A run writes its config and git commit next to its results
+(``meta.json`` and ``generate_args.json`` in the output directory). Re-running the same command
+resumes: finished shards are kept and only missing ones are solved.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_type_hints
+
+
+@dataclass(frozen=True)
+class GenerateArgs:
+    """Arguments of ``train.py generate``."""
+
+    out: str = field(default="runs/data/n3_mpcc", metadata={"help": "output directory (created; resumed)"})
+    n: int = field(
+        default=1000, metadata={"help": "rows (instances): seeds seed_start .. seed_start + n - 1"}
+    )
+    n_books: int = field(default=3, metadata={"help": "N stored books"})
+    label: str = field(default="mpcc", metadata={"help": "label source: mpcc (fast) or miqp (SCIP, slow)"})
+    seed_start: int = field(default=0, metadata={"help": "first seed; training seeds stay below 1_000_000"})
+    shard_size: int = field(default=50, metadata={"help": "rows per atomically written shard"})
+    jobs: int = field(default=2, metadata={"help": "worker processes (or Ray CPUs)"})
+    backend: str = field(
+        default="process", metadata={"help": "process (default) or ray (needs the cluster extra)"}
+    )
+    miqp_time_limit: float = field(default=60.0, metadata={"help": "s per instance with --label miqp"})
+    max_shards: int | None = field(default=None, metadata={"help": "stop after this many new shards"})
+    no_progress: bool = field(default=False, metadata={"help": "no tqdm progress bar"})
+
+
+SUBCOMMANDS: dict[str, type] = {"generate": GenerateArgs}
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, cls in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=cls.__doc__)
+        hints = get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            flag = "--" + f.name.replace("_", "-")
+            kind = hints[f.name]
+            help_ = f"{f.metadata.get('help', '')} (default: {f.default})"
+            if kind is bool:
+                p.add_argument(flag, dest=f.name, action="store_true", help=help_)
+            else:
+                base = {int | None: int, float | None: float}.get(kind, kind)
+                p.add_argument(flag, dest=f.name, type=base, default=f.default, help=help_)
+    return parser
+
+
+def generate(args: GenerateArgs) -> dict[str, Any]:
+    """Generate (or resume) a labelled dataset; prints and returns the summary."""
+    from learners.dataset import GenerationConfig
+    from learners.dataset import generate as run
+
+    config = GenerationConfig(
+        n=args.n,
+        n_books=args.n_books,
+        label=args.label,
+        seed_start=args.seed_start,
+        shard_size=args.shard_size,
+        jobs=args.jobs,
+        backend=args.backend,
+        miqp_time_limit=args.miqp_time_limit,
+        max_shards=args.max_shards,
+        progress=not args.no_progress,
+    )
+    out = Path(args.out)
+    summary = run(config, out)
+    record = {
+        "args": dataclasses.asdict(args),
+        "summary": summary,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    (out / "generate_args.json").write_text(json.dumps(record, indent=2))
+    print(json.dumps(summary))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    ns = _parser().parse_args(argv)
+    cls = SUBCOMMANDS[ns.command]
+    values = {f.name: getattr(ns, f.name) for f in dataclasses.fields(cls)}
+    try:
+        args = cls(**values)
+        if ns.command == "generate":
+            generate(args)
+    except ValueError as e:  # bad settings: a clear message, no traceback
+        print(f"train.py {ns.command}: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
