@@ -154,6 +154,13 @@ def _bonmin(args: Args, size: int):
     return SolverPolicy(BonminSolver(), guess="manual")
 
 
+def _miqp_full(args: Args, size: int):
+    from solvers.miqp import MIQPSolver
+    from solvers.policy import SolverPolicy
+
+    return SolverPolicy(MIQPSolver(), guess=None)
+
+
 def _mpcc_constructive(args: Args, size: int):
     from solvers.constructive import ConstructiveProposer
     from solvers.mpcc import MPCCSolver
@@ -198,6 +205,13 @@ METHODS: dict[str, Method] = {
         "exact MIBLP, manual guess",
         "Bonmin",
         _bonmin,
+        needs_before_scene=True,
+    ),
+    "miqp_full": Method(
+        "Full MIQP",
+        "SCIP, 60 s limit, MPCC start (cold: no solution in 60 s)",
+        "SCIP",
+        _miqp_full,
         needs_before_scene=True,
     ),
     "knn_mpcc": Method(

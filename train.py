@@ -3,6 +3,8 @@
     python train.py generate --n 5000 --out runs/data/n3_mpcc            # MPCC labels, 2 processes
     python train.py generate --n 200 --label miqp --out runs/data/n3_miqp  # full-MIQP labels (slow)
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
+    python train.py fit --learner knn --data runs/data/n3_mpcc --out runs/learners/knn_n3
+    python train.py fit --learner coco --data runs/data/n3_mpcc --size 1000 --out runs/learners/coco_1000
 
 Each subcommand has one frozen dataclass of arguments; every field is a flag (``--field-name``)
 with its comment as help. A run writes its config and git commit next to its results
@@ -20,6 +22,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -43,7 +47,31 @@ class GenerateArgs:
     no_progress: bool = field(default=False, metadata={"help": "no tqdm progress bar"})
 
 
-SUBCOMMANDS: dict[str, type] = {"generate": GenerateArgs}
+@dataclass(frozen=True)
+class FitArgs:
+    """Arguments of ``train.py fit``."""
+
+    learner: str = field(default="knn", metadata={"help": "knn, coco or bc"})
+    data: str = field(default="runs/data/n3_mpcc", metadata={"help": "a dataset made by train.py generate"})
+    out: str = field(
+        default="runs/learners/knn_n3", metadata={"help": "artifact directory (meta.json, state.pkl)"}
+    )
+    size: int | None = field(default=None, metadata={"help": "use the first SIZE solved rows (default: all)"})
+    target: str = field(
+        default="x", metadata={"help": "knn only: x (MPCC warm starts) or binaries (pinned QP)"}
+    )
+    seed: int = field(default=0, metadata={"help": "training seed (coco, bc)"})
+
+    def __post_init__(self) -> None:
+        if self.learner not in ("knn", "coco", "bc"):
+            raise ValueError(f"--learner must be knn, coco or bc, got {self.learner!r}")
+        if self.size is not None and self.size < 1:
+            raise ValueError(f"--size must be >= 1, got {self.size}")
+        if self.target not in ("x", "binaries"):
+            raise ValueError(f"--target must be x or binaries, got {self.target!r}")
+
+
+SUBCOMMANDS: dict[str, type] = {"generate": GenerateArgs, "fit": FitArgs}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,7 +89,7 @@ def _parser() -> argparse.ArgumentParser:
             if kind is bool:
                 p.add_argument(flag, dest=f.name, action="store_true", help=help_)
             else:
-                base = {int | None: int, float | None: float}.get(kind, kind)
+                base = {int | None: int, float | None: float, str | None: str}.get(kind, kind)
                 p.add_argument(flag, dest=f.name, type=base, default=f.default, help=help_)
     return parser
 
@@ -95,6 +123,43 @@ def generate(args: GenerateArgs) -> dict[str, Any]:
     return summary
 
 
+def fit(args: FitArgs) -> Path:
+    """Fit a learner on the solved rows of a dataset and save it; returns the artifact folder."""
+    from learners.base import ArrayData
+    from learners.dataset import load
+
+    data = load(args.data, allow_partial=True)
+    keep = np.flatnonzero(data["success"])
+    if args.size is not None:
+        if args.size > len(keep):
+            raise ValueError(f"{args.data} has {len(keep)} solved rows, fewer than --size {args.size}")
+        keep = keep[: args.size]
+    train = ArrayData(theta=data["theta"][keep], x=data["x"][keep], binaries=data["binaries"][keep])
+    start = time.perf_counter()
+    if args.learner == "knn":
+        from learners.knn import KNNConfig, KNNProposer
+
+        learner = KNNProposer(KNNConfig(target=args.target)).fit(train)
+    elif args.learner == "coco":
+        from learners.coco import CoCoConfig, CoCoProposer
+
+        learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit(train, progress=True)
+    else:
+        from learners.bc import BCConfig, BCProposer
+
+        learner = BCProposer(BCConfig(seed=args.seed)).fit(train)
+    out = Path(args.out)
+    learner.save(out)
+    (out / "fit_args.json").write_text(
+        json.dumps(
+            {"args": dataclasses.asdict(args), "rows": len(keep), "seconds": time.perf_counter() - start},
+            indent=2,
+        )
+    )
+    print(f"fitted {args.learner} on {len(keep)} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ns = _parser().parse_args(argv)
     cls = SUBCOMMANDS[ns.command]
@@ -103,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         args = cls(**values)
         if ns.command == "generate":
             generate(args)
+        else:
+            fit(args)
     except ValueError as e:  # bad settings: a clear message, no traceback
         print(f"train.py {ns.command}: {e}", file=sys.stderr)
         return 2

@@ -1,0 +1,26 @@
+import json
+
+import pytest
+
+import train
+from learners.knn import KNNProposer
+
+
+def test_fit_writes_an_artifact_that_loads_and_refuses_another_n(tmp_path):
+    data = tmp_path / "data"
+    assert train.main(["generate", "--n", "4", "--shard-size", "2", "--jobs", "1", "--no-progress",
+                       "--out", str(data)]) == 0  # fmt: skip
+    out = tmp_path / "knn"
+    assert train.main(["fit", "--learner", "knn", "--data", str(data), "--out", str(out)]) == 0
+    rows = json.loads((out / "fit_args.json").read_text())["rows"]
+    knn = KNNProposer.load(out, n_books=3)
+    assert knn.data_size == rows >= 1
+    theta = knn.tree_.data[0] * knn.scale_
+    assert knn.propose(theta, 1)[0].shape == (92,)
+    with pytest.raises(ValueError, match="N = 3"):
+        KNNProposer.load(out, n_books=4)
+
+
+def test_fit_refuses_bad_arguments_with_a_message(tmp_path, capsys):
+    assert train.main(["fit", "--learner", "svm"]) == 2
+    assert "--learner" in capsys.readouterr().err
