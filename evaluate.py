@@ -276,6 +276,7 @@ class Args:
     jobs: int = 1  # worker processes
     quick: bool = False  # 20 instances, small sizes: the README's main command
     pictures: int = 3  # solved shelves drawn per method
+    summary_only: bool = False  # no solving: summarise what results.jsonl in --out already holds
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -555,8 +556,10 @@ def write_plots(records: list[dict], args: Args) -> None:
             ax.axhline(
                 rates[0], linestyle="--", linewidth=1, label=f"{m} (no data)", color=f"C{methods.index(m)}"
             )
+    if any(METHODS[m].data_driven for m in methods):
+        ax.set_xscale("log")
     ax.set(
-        xlabel="training instances",
+        xlabel="training instances (solved)",
         ylabel="verified success rate",
         ylim=(-0.02, 1.02),
         title="Success against data size",
@@ -600,7 +603,13 @@ def write_plots(records: list[dict], args: Args) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
-    records = run(args)
+    if args.summary_only:
+        records = list(load_done(args.out / "results.jsonl").values())
+        records = [r for r in records if not args.methods or r["method"] in args.methods]
+        if not records:
+            raise SystemExit(f"no records in {args.out / 'results.jsonl'} to summarise")
+    else:
+        records = run(args)
     rows = summarise(records, args.n_books)
     table = write_summary(rows, args)
     write_plots(records, args)
