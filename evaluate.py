@@ -135,9 +135,26 @@ def _backend(name: str):
         from solvers.mpcc import MPCCSolver
 
         return MPCCSolver()
+    if name == "pinned_qp_polish":
+        from solvers.polish import PolishedPinnedQP
+
+        return PolishedPinnedQP()
     from solvers.pinned_qp import PinnedQP
 
     return PinnedQP()
+
+
+def _bc_mpcc(args: Args, size: int):
+    from learners.bc import BCConfig, BCProposer
+    from solvers.policy import SolverPolicy
+
+    path = args.data_dir / "learners" / f"bc_n{args.n_books}_{size}"
+    if (path / "meta.json").exists():
+        proposer = BCProposer.load(path, n_books=args.n_books)
+    else:
+        proposer = BCProposer(BCConfig(ensemble=3)).fit(training_data(args, size))
+        proposer.save(path)
+    return SolverPolicy(_backend("mpcc"), proposer=proposer, k=3)
 
 
 def _admm(args: Args, size: int):
@@ -233,6 +250,20 @@ METHODS: dict[str, Method] = {
         _knn("binaries", "pinned_qp", 10),
         data_driven=True,
         paper={},  # the paper: "similar to CoCo", no numbers
+    ),
+    "knn_miqp_polish": Method(
+        "Data-driven MIQP + polish (ours)",
+        "KNN top 10, pinned QP then exact polish",
+        "PIQP+IPOPT",
+        _knn("binaries", "pinned_qp_polish", 10),
+        data_driven=True,
+    ),
+    "bc_mpcc": Method(
+        "BC-warm-started MPCC (ours)",
+        "behaviour cloning, ensemble of 3, top 3",
+        "IPOPT",
+        _bc_mpcc,
+        data_driven=True,
     ),
     "coco_miqp": Method(
         "Data-driven MIQP",
