@@ -24,7 +24,7 @@ import numpy as np
 
 from bookshelf_env.instance import Instance
 from solvers.model import FAMILIES, BookshelfModel, ModelConfig
-from solvers.mpcc import Guess, initial_guess_vector
+from solvers.mpcc import BuiltNLP, Guess, initial_guess_vector
 from solvers.result import SolveResult
 
 ALGORITHMS = ("B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP")
@@ -71,17 +71,6 @@ class BonminSettings:
         return opts
 
 
-@dataclass
-class _Built:
-    model: BookshelfModel
-    solver: ca.Function
-    lbx: np.ndarray
-    ubx: np.ndarray
-    lbg: np.ndarray
-    ubg: np.ndarray
-    build_time: float  # s
-
-
 class BonminSolver:
     """The exact MIBLP in Bonmin; ``solve(instance, guess) -> SolveResult``."""
 
@@ -90,9 +79,9 @@ class BonminSolver:
     ) -> None:
         self.settings = settings or BonminSettings()
         self.model_config = model_config or ModelConfig()
-        self._built: dict[tuple[int, float, float], _Built] = {}
+        self._built: dict[tuple[int, float, float], BuiltNLP] = {}
 
-    def _build(self, instance: Instance) -> _Built:
+    def _build(self, instance: Instance) -> BuiltNLP:
         key = (instance.n_books, float(instance.shelf.width), float(instance.shelf.height))
         if key not in self._built:
             start = time.perf_counter()
@@ -112,7 +101,7 @@ class BonminSolver:
                 raise ValueError(f"casadi rejected the Bonmin options {opts}: {e}") from e
             lbx, ubx = model.bounds()
             lbg, ubg = np.array([r.lb for r in rows]), np.array([r.ub for r in rows])
-            self._built[key] = _Built(model, solver, lbx, ubx, lbg, ubg, time.perf_counter() - start)
+            self._built[key] = BuiltNLP(model, solver, lbx, ubx, lbg, ubg, time.perf_counter() - start)
         return self._built[key]
 
     def model_for(self, instance: Instance) -> BookshelfModel:

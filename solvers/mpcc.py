@@ -107,7 +107,7 @@ class MPCCSettings:
 
 
 @dataclass
-class _Built:
+class BuiltNLP:
     """One NLP, built for a given (N, shelf), re-solved with new p = Θ and x0."""
 
     model: BookshelfModel
@@ -125,20 +125,20 @@ class MPCCSolver:
     def __init__(self, settings: MPCCSettings | None = None, model_config: ModelConfig | None = None) -> None:
         self.settings = settings or MPCCSettings()
         self.model_config = model_config or ModelConfig()
-        self._built: dict[tuple[int, float, float, bool], _Built] = {}
+        self._built: dict[tuple[int, float, float, bool], BuiltNLP] = {}
 
     def model_for(self, instance: Instance) -> BookshelfModel:
         """The MIBLP this solver uses for the instance's N and shelf."""
         return self._build(instance).model
 
-    def _build(self, instance: Instance, warm: bool = False) -> _Built:
+    def _build(self, instance: Instance, warm: bool = False) -> BuiltNLP:
         key = (instance.n_books, float(instance.shelf.width), float(instance.shelf.height), warm)
         if key not in self._built:
             config = replace(self.model_config, shelf_width=key[1], shelf_height=key[2])
             self._built[key] = self._build_nlp(BookshelfModel(instance.n_books, config), warm)
         return self._built[key]
 
-    def _build_nlp(self, model: BookshelfModel, warm: bool) -> _Built:
+    def _build_nlp(self, model: BookshelfModel, warm: bool) -> BuiltNLP:
         start = time.perf_counter()
         lay = model.layout
         x = ca.SX.sym("x", lay.n_vars)
@@ -163,7 +163,7 @@ class MPCCSolver:
                 f"casadi rejected the MPCC settings {self.settings.casadi_options(warm)}: {e}"
             ) from e
         lbx, ubx = model.bounds()
-        return _Built(model, solver, lbx, ubx, np.array(lbg), np.array(ubg), time.perf_counter() - start)
+        return BuiltNLP(model, solver, lbx, ubx, np.array(lbg), np.array(ubg), time.perf_counter() - start)
 
     def initial_guess(self, instance: Instance, guess: Guess = "manual") -> np.ndarray:
         """x0 for ``guess``: a name in GUESS_NAMES, an (N+1, 3) placement, an x, or a SolveResult."""

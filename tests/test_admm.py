@@ -12,19 +12,7 @@ from solvers.admm import MIQP_PARTS, ADMMSettings, ADMMSolver, miqp_rows, nlp_ro
 from solvers.bonmin import BonminSettings, BonminSolver
 from solvers.model import BookshelfModel
 from solvers.policy import SolverPolicy
-
-STORED_POSES = np.array([[-60.0, 40.0, 0.0], [-20.0, 30.0, 0.0], [20.0, 35.0, 0.0]])
-
-
-def _easy(in_hand_x: float = 60.0) -> Instance:
-    """Three upright books on the left, room for the 20 px in-hand book on the right."""
-    return Instance(
-        Shelf(),
-        (Book(20, 80), Book(20, 60), Book(20, 70)),
-        STORED_POSES,
-        Book(20, 70),
-        before_placement=np.vstack([STORED_POSES, [in_hand_x, 35.0, 0.05]]),
-    )
+from tests.scenes import easy_instance as _easy
 
 
 def _easy_other_sizes() -> Instance:
