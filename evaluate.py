@@ -178,6 +178,29 @@ def _miqp_full(args: Args, size: int):
     return SolverPolicy(MIQPSolver(), guess=None)
 
 
+class DirectPolicy:
+    """A regressor's solution vector read as a placement, with no solver: the learner alone.
+
+    ``found`` is True whenever a placement came out (a regressor claims nothing), so only
+    ``verify`` says whether it worked.
+    """
+
+    def __init__(self, proposer: Any, n_books: int) -> None:
+        from solvers.model import BookshelfModel
+
+        self.proposer, self.model = proposer, BookshelfModel(n_books)
+
+    def solve(self, instance: Instance) -> SolveResult:
+        start = time.perf_counter()
+        placement = self.model.placement(self.proposer.predict(instance.theta))
+        elapsed = time.perf_counter() - start
+        return SolveResult(True, placement, None, "regressed", 1, elapsed, elapsed)
+
+
+def _bc_direct(args: Args, size: int):
+    return DirectPolicy(_bc_mpcc(args, size).proposer, args.n_books)
+
+
 def _mpcc_constructive(args: Args, size: int):
     from solvers.constructive import ConstructiveProposer
     from solvers.mpcc import MPCCSolver
@@ -263,6 +286,13 @@ METHODS: dict[str, Method] = {
         "behaviour cloning, ensemble of 3, top 3",
         "IPOPT",
         _bc_mpcc,
+        data_driven=True,
+    ),
+    "bc_direct": Method(
+        "BC as a direct policy (ours)",
+        "behaviour cloning, placement read off x, no solver",
+        "none",
+        _bc_direct,
         data_driven=True,
     ),
     "coco_miqp": Method(
