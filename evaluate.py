@@ -206,7 +206,8 @@ def _mpcc_constructive(args: Args, size: int):
     from solvers.mpcc import MPCCSolver
     from solvers.policy import SolverPolicy
 
-    return SolverPolicy(MPCCSolver(), proposer=ConstructiveProposer(), k=1)
+    shelf = GeneratorConfig(n_books=args.n_books).resolved_shelf  # Θ does not carry the shelf
+    return SolverPolicy(MPCCSolver(), proposer=ConstructiveProposer(shelf), k=1, shelf=shelf)
 
 
 METHODS: dict[str, Method] = {

@@ -78,10 +78,7 @@ class SolverPolicy:
     def _candidates(self, instance: Instance) -> list[Any]:
         if self.proposer is None:
             return [self.guess]
-        candidates = list(self.proposer.propose(instance.theta, self.k))[: self.k]
-        if not candidates:
-            raise ValueError("the proposer returned no candidates")
-        return candidates
+        return list(self.proposer.propose(instance.theta, self.k))[: self.k]
 
     def solve(self, instance: Instance) -> SolveResult:
         """Try the candidates in order; the first accepted result (see ``stop_on``), else the last."""
@@ -98,7 +95,8 @@ class SolverPolicy:
                     break
             elif result.placement is not None and verify(instance, result.placement).success:
                 break
-        assert result is not None, "there is at least one candidate"
+        if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
+            result = SolveResult(False, None, None, "no candidates proposed", trials=0)
         result = replace(result, wall_time=time.perf_counter() - start, solver_time=solver_time)
         self.last_result = result
         return result

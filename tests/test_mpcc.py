@@ -168,3 +168,13 @@ def test_policy_tries_candidates_in_rank_order_and_stops_at_the_first_verified()
     assert result.wall_time >= 0.003  # covers the solves (and the verifications)
     claimed = SolverPolicy(Recording(), proposer=Ranked(), k=4, stop_on="solver").solve(inst)
     assert claimed.trials == 1 and not verify(inst, claimed.placement).success
+
+
+def test_a_proposer_with_nothing_to_offer_is_a_failed_solve_not_a_crash():
+    class Empty:
+        def propose(self, theta, k):
+            return []
+
+    result = SolverPolicy(MPCCSolver(), proposer=Empty(), k=3).solve(_easy())
+    assert not result.found and result.placement is None and result.trials == 0
+    assert result.status == "no candidates proposed"
