@@ -85,12 +85,14 @@ def training_data(args: Args, size: int):
 
     directory = args.data_dir / f"n{args.n_books}_mpcc"
     have, rows, rate, shard = 0, 0, 0.6, 50
-    if (directory / "meta.json").exists():
-        shard = json.loads((directory / "meta.json").read_text())["spec"]["shard_size"]
-        data = load(directory, allow_partial=True)
-        have, rows = int(data["success"].sum()), len(data)
-        rate = max(0.2, float(data["success"].mean())) if rows else rate
-    if have < size:
+    for _ in range(10):  # each round re-estimates the solved rate from what was labelled so far
+        if (directory / "meta.json").exists():
+            shard = json.loads((directory / "meta.json").read_text())["spec"]["shard_size"]
+            data = load(directory, allow_partial=True)
+            have, rows = int(data["success"].sum()), len(data)
+            rate = max(0.05, float(data["success"].mean())) if rows else rate
+        if have >= size:
+            break
         n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
         print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
         generate(GenerationConfig(n=n, n_books=args.n_books, jobs=args.jobs, shard_size=shard), directory)
