@@ -316,6 +316,17 @@ def chord(lo: float, hi: float) -> tuple[float, float]:
 WARM_STARTS = ("none", "before_scene", "mpcc")
 
 
+def _add_row(m: Any, expr: Any, lb: float, ub: float, name: str) -> None:
+    """Add ``lb ≤ expr ≤ ub`` to a SCIP model: one equality, or the finite sides as inequalities."""
+    if lb == ub:
+        m.addCons(expr == lb, name=name)
+        return
+    if lb > -np.inf:
+        m.addCons(expr >= lb, name=f"{name}:lb")
+    if ub < np.inf:
+        m.addCons(expr <= ub, name=f"{name}:ub")
+
+
 @dataclass(frozen=True)
 class MIQPSettings:
     """Settings of :class:`MIQPSolver` (and of :func:`solve_exact_miblp`)."""
@@ -526,13 +537,7 @@ class MIQPSolver:
                 else:
                     pk = key if key in omega else (key[1], key[0])
                     expr = expr + c * omega[pk]
-            if rlb == rub:
-                m.addCons(expr == rlb, name=f"{fam}:{label}")
-            else:
-                if rlb > -np.inf:
-                    m.addCons(expr >= rlb, name=f"{fam}:{label}:lb")
-                if rub < np.inf:
-                    m.addCons(expr <= rub, name=f"{fam}:{label}:ub")
+            _add_row(m, expr, rlb, rub, f"{fam}:{label}")
         t = _add_objective(m, model, xs, theta)
         return _MIQPHandles(m, xs, bits, sigma, omega, lambdas, t, model, layout)
 
@@ -690,13 +695,7 @@ def solve_exact_miblp(
         expr = 0.0
         for key, c in terms.items():
             expr = expr + c * _monomial(xs, key)
-        if rlb == rub:
-            m.addCons(expr == rlb, name=f"{fam}:{label}")
-        else:
-            if rlb > -np.inf:
-                m.addCons(expr >= rlb, name=f"{fam}:{label}:lb")
-            if rub < np.inf:
-                m.addCons(expr <= rub, name=f"{fam}:{label}:ub")
+        _add_row(m, expr, rlb, rub, f"{fam}:{label}")
     t = _add_objective(m, model, xs, theta)
     if start is not None:
         start = np.asarray(start, dtype=float)
