@@ -134,11 +134,4 @@ def manual_guess(model: BookshelfModel, instance: Instance) -> np.ndarray:
 
 def guess_from_solution(model: BookshelfModel, x: np.ndarray) -> np.ndarray:
     """A copy of a stored solution vector, checked for shape and finiteness."""
-    x = np.asarray(x, dtype=float)
-    if x.shape != (model.layout.n_vars,):
-        raise ValueError(
-            f"a solution vector for N = {model.n_books} has {model.layout.n_vars} entries, got {x.shape}"
-        )
-    if not np.all(np.isfinite(x)):
-        raise ValueError("the solution vector contains NaN or inf")
-    return x.copy()
+    return model.check_x(x).copy()

@@ -296,7 +296,8 @@ class BookshelfModel:
         )  # fmt: skip
 
     # ---- numeric views ----
-    def _check_x(self, x: np.ndarray) -> np.ndarray:
+    def check_x(self, x: np.ndarray) -> np.ndarray:
+        """x as a float vector of this model's layout; ValueError on a wrong shape, NaN or inf."""
         x = np.asarray(x, dtype=float)
         if x.shape != (self.layout.n_vars,):
             raise ValueError(
@@ -318,11 +319,11 @@ class BookshelfModel:
 
     def binaries(self, x: np.ndarray) -> np.ndarray:
         """z rounded to {0, 1} (int8), in layout order."""
-        return np.rint(np.clip(self._check_x(x)[self.layout.z_slice], 0, 1)).astype(np.int8)
+        return np.rint(np.clip(self.check_x(x)[self.layout.z_slice], 0, 1)).astype(np.int8)
 
     def placement(self, x: np.ndarray) -> np.ndarray:
         """(N+1, 3) rows x, y, θ = atan2(r10, r00): stored books in order, then the in-hand book."""
-        x, lay = self._check_x(x), self.layout
+        x, lay = self.check_x(x), self.layout
         return np.array(
             [(x[lay.book(b, "x")], x[lay.book(b, "y")],
               np.arctan2(x[lay.book(b, "r10")], x[lay.book(b, "r00")])) for b in range(lay.n_bodies)]
@@ -337,7 +338,7 @@ class BookshelfModel:
         exactly the MIBLP's for that mode assignment, and ``"integrality"`` reports how far the
         given z was from binary. Without it, z is used as given and G includes that distance.
         """
-        x, theta = self._check_x(x).copy(), self._check_theta(theta)
+        x, theta = self.check_x(x).copy(), self._check_theta(theta)
         zs = self.layout.z_slice
         integrality = float(np.max(np.minimum(np.abs(x[zs]), np.abs(1 - x[zs]))))
         if round_binaries:
