@@ -5,6 +5,8 @@
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
     python train.py fit --learner knn --data runs/data/n3_mpcc --out runs/learners/knn_n3
     python train.py fit --learner coco --data runs/data/n3_mpcc --size 1000 --out runs/learners/coco_1000
+    python train.py export-minari --data runs/data/n3_mpcc --dataset-id bookplace/n3-mpcc-v0
+    python train.py export-minari --method mpcc_constructive --n 200 --dataset-id bookplace/n3-cmpcc-v0
 
 Each subcommand has one frozen dataclass of arguments; every field is a flag (``--field-name``)
 with its comment as help. A run writes its config and git commit next to its results
@@ -71,7 +73,40 @@ class FitArgs:
             raise ValueError(f"--target must be x or binaries, got {self.target!r}")
 
 
-SUBCOMMANDS: dict[str, type] = {"generate": GenerateArgs, "fit": FitArgs}
+@dataclass(frozen=True)
+class ExportArgs:
+    """Arguments of ``train.py export-minari`` (needs the minari extra)."""
+
+    dataset_id: str = field(
+        default="bookplace/n3-mpcc-v0", metadata={"help": "Minari id: (namespace/)name-v<version>"}
+    )
+    data: str | None = field(
+        default="runs/data/n3_mpcc", metadata={"help": "replay this dataset's stored solver placements"}
+    )
+    method: str | None = field(
+        default=None, metadata={"help": "instead, roll out this evaluate.py method (e.g. mpcc_constructive)"}
+    )
+    n: int | None = field(
+        default=None, metadata={"help": "episodes (default: every stored row; 100 with --method)"}
+    )
+    seed_start: int = field(default=0, metadata={"help": "first seed with --method"})
+    size: int = field(default=1000, metadata={"help": "training size of a data-driven --method"})
+    only_success: bool = field(
+        default=False, metadata={"help": "with --data: only rows the verifier accepted"}
+    )
+    data_path: str | None = field(
+        default=None, metadata={"help": "Minari datasets root (default: $MINARI_DATASETS_PATH or ~/.minari)"}
+    )
+    overwrite: bool = field(default=False, metadata={"help": "replace an existing dataset of this id"})
+
+    def __post_init__(self) -> None:
+        if self.n is not None and self.n < 1:
+            raise ValueError(f"--n must be >= 1, got {self.n}")
+        if self.seed_start < 0 or self.size < 1:
+            raise ValueError("--seed-start must be >= 0 and --size >= 1")
+
+
+SUBCOMMANDS: dict[str, type] = {"generate": GenerateArgs, "fit": FitArgs, "export-minari": ExportArgs}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -160,16 +195,54 @@ def fit(args: FitArgs) -> Path:
     return out
 
 
+def export_minari(args: ExportArgs) -> Any:
+    """Write solver rollouts as a Minari dataset; returns the ``MinariDataset``."""
+    from learners.minari_export import export_dataset, export_rollouts, policy_actor
+
+    if args.method is not None:
+        import evaluate
+
+        if args.method not in evaluate.METHODS:
+            raise ValueError(f"unknown --method {args.method!r}; available: {sorted(evaluate.METHODS)}")
+        method = evaluate.METHODS[args.method]
+        solver = method.make(evaluate.Args(methods=(args.method,)), args.size)
+        n = args.n or 100
+        ds = export_rollouts(
+            args.dataset_id,
+            policy_actor(solver),
+            range(args.seed_start, args.seed_start + n),
+            algorithm_name=f"{args.method}: {method.label} ({method.solver})",
+            data_path=args.data_path,
+            overwrite=args.overwrite,
+        )
+    elif args.data is not None:
+        ds = export_dataset(
+            args.data,
+            args.dataset_id,
+            only_success=args.only_success,
+            limit=args.n,
+            data_path=args.data_path,
+            overwrite=args.overwrite,
+        )
+    else:
+        raise ValueError("give --data DIR (stored labels) or --method NAME (roll out a solver)")
+    rewards = np.array([ep.rewards[0] for ep in ds.iterate_episodes()])
+    from bookshelf_env.env import FAILURE_REWARD
+
+    print(
+        f"wrote Minari dataset {args.dataset_id}: {ds.total_episodes} episodes, "
+        f"{np.mean(rewards > FAILURE_REWARD):.1%} verified successes"
+    )
+    return ds
+
+
 def main(argv: list[str] | None = None) -> int:
     ns = _parser().parse_args(argv)
     cls = SUBCOMMANDS[ns.command]
     values = {f.name: getattr(ns, f.name) for f in dataclasses.fields(cls)}
     try:
         args = cls(**values)
-        if ns.command == "generate":
-            generate(args)
-        else:
-            fit(args)
+        {"generate": generate, "fit": fit, "export-minari": export_minari}[ns.command](args)
     except ValueError as e:  # bad settings: a clear message, no traceback
         print(f"train.py {ns.command}: {e}", file=sys.stderr)
         return 2

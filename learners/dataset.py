@@ -85,7 +85,7 @@ class GenerationConfig:
 
     def spec(self) -> dict[str, Any]:
         """The settings a stored dataset must share to be resumed or loaded."""
-        from bookshelf_env import GeneratorConfig
+        from bookshelf_env import GeneratorConfig, Tolerances
         from solvers.miqp import GridConfig, MIQPSettings
         from solvers.model import ModelConfig
         from solvers.mpcc import MPCCSettings
@@ -102,6 +102,7 @@ class GenerationConfig:
             "grid": _jsonable(asdict(GridConfig())),
             "mpcc": _jsonable(asdict(MPCCSettings())),
             "pinned_qp": _jsonable(asdict(PinnedQPSettings())),
+            "verify": _jsonable(asdict(Tolerances())),  # the success column depends on these
         }
         if self.label == "miqp":
             spec["miqp"] = _jsonable(asdict(MIQPSettings(time_limit=self.miqp_time_limit)))

@@ -119,8 +119,6 @@ class SolverPolicy:
             ValueError: a malformed obs, an instance that does not match obs, or a manual guess
                 without ``instance``.
         """
-        from bookshelf_env.env import placement_to_action  # the env imports heavier modules
-
         arr = np.asarray(obs, dtype=float)
         batched = arr.ndim == 2
         rows = arr if batched else arr[None, :]
@@ -145,15 +143,20 @@ class SolverPolicy:
                 ref = inst.theta
                 if t.shape != ref.shape or not np.allclose(t, ref, rtol=1e-5, atol=1e-3):
                     raise ValueError("the instance passed to predict does not match obs (Θ differs)")
-        actions = []
-        for inst in instances:
-            result = self.solve(inst)
-            placement = result.placement
-            if placement is None:
-                placement = result.extras.get("last_placement")
-            if placement is None:
-                in_hand = [0.0, inst.in_hand.height / 2, 0.0]
-                placement = np.vstack([inst.stored_poses, in_hand])
-            actions.append(np.clip(placement_to_action(placement, inst.shelf), -1.0, 1.0))
+        actions = [result_action(self.solve(inst), inst) for inst in instances]
         action = np.stack(actions) if batched else actions[0]
         return action, state
+
+
+def result_action(result: SolveResult, instance: Instance) -> np.ndarray:
+    """The env action for a solve result: its placement, else the solver's last iterate, else the
+    stored books where they are and the in-hand book upright at the shelf's centre."""
+    from bookshelf_env.env import placement_to_action  # the env imports heavier modules
+
+    placement = result.placement
+    if placement is None:
+        placement = result.extras.get("last_placement")
+    if placement is None:
+        in_hand = [0.0, instance.in_hand.height / 2, 0.0]
+        placement = np.vstack([instance.stored_poses, in_hand])
+    return np.clip(placement_to_action(placement, instance.shelf), -1.0, 1.0)

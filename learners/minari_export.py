@@ -1,0 +1,227 @@
+"""Export solver rollouts as a Minari dataset, for offline-RL and imitation libraries.
+
+Each BookPlace episode is one step, so a Minari episode holds two observations (Θ at reset and Θ
+after the step, the same vector), one action (the placement, scaled to [-1, 1] as the env reads
+it), one reward, ``terminations=[True]`` and the reset seed. Success is in the reward: a placement
+the verifier accepts earns ``-disturbance ≥ -1``, a failed one ``FAILURE_REWARD = -2``.
+
+Two sources:
+
+* :func:`export_dataset`: the stored labels of a ``train.py generate`` directory, replayed in the
+  env without solving again. The env rebuilds each instance from its seed, and the export checks
+  that its Θ equals the stored one.
+* :func:`export_rollouts`: any actor ``act(obs, instance) -> action``, e.g. a ``SolverPolicy``
+  through :func:`policy_actor`, run on the seeds given.
+
+Minari is optional: ``pip install 'bookplace[minari]'``. Its ``[create]`` extra (JAX) is not
+needed. Datasets go to ``data_path`` (default: Minari's own, ``$MINARI_DATASETS_PATH`` or
+``~/.minari/datasets``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import warnings
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+Actor = Callable[[np.ndarray, Any], np.ndarray]  # (Θ as observed, Instance) -> action
+
+
+def _minari():
+    try:
+        import minari
+    except ImportError as e:
+        raise ImportError(
+            "exporting to Minari needs minari with its HDF5 backend: pip install 'bookplace[minari]'"
+        ) from e
+    return minari
+
+
+@contextlib.contextmanager
+def _datasets_path(data_path: str | Path | None) -> Iterator[None]:
+    """Point Minari at ``data_path`` for the duration (it reads an environment variable)."""
+    if data_path is None:
+        yield
+        return
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(data_path).resolve())
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["MINARI_DATASETS_PATH"]
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def policy_actor(policy: Any) -> Actor:
+    """An actor from anything with ``solve(instance) -> SolveResult`` (a ``SolverPolicy``, an
+    evaluate.py method's solver) or with an SB3-style ``predict(obs)``."""
+    from solvers.policy import result_action
+
+    if callable(getattr(policy, "solve", None)):
+        return lambda obs, instance: result_action(policy.solve(instance), instance)
+    if callable(getattr(policy, "predict", None)):
+        return lambda obs, instance: policy.predict(obs, deterministic=True)[0]
+    raise TypeError(f"policy must have solve(instance) or predict(obs), got {type(policy).__name__}")
+
+
+def export_rollouts(
+    dataset_id: str,
+    act: Actor,
+    seeds: Iterable[int],
+    *,
+    n_books: int = 3,
+    algorithm_name: str | None = None,
+    description: str | None = None,
+    data_path: str | Path | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> Any:
+    """Run ``act`` on one ``BookPlace-v0`` episode per seed and store them as a Minari dataset.
+
+    Returns the ``minari.MinariDataset``.
+
+    Raises:
+        ImportError: Minari is not installed.
+        ValueError: ``dataset_id`` exists already (and ``overwrite`` is False), or no seeds.
+    """
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    from bookshelf_env.env import FAILURE_REWARD  # importing bookshelf_env registers BookPlace-v0
+
+    minari = _minari()
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    parse_dataset_id(dataset_id)  # a malformed id fails now, not after the rollouts
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("export_rollouts needs at least one seed")
+    name = algorithm_name or getattr(act, "__name__", type(act).__name__)
+    description = description or (
+        f"BookPlace-v0 N={n_books}: {len(seeds)} one-step episodes of {name}; reward -disturbance "
+        f"on a verified placement, {FAILURE_REWARD} on a failed one"
+    )
+    with _datasets_path(data_path):
+        if minari.storage.get_dataset_path(dataset_id).exists():
+            if not overwrite:
+                raise ValueError(
+                    f"a Minari dataset {dataset_id!r} exists already under "
+                    f"{minari.storage.get_dataset_path()}; "
+                    "pass overwrite=True (--overwrite) or choose another id"
+                )
+            minari.delete_dataset(dataset_id)
+        from minari.data_collector import EpisodeBuffer
+
+        env = gym.make("BookPlace-v0", n_books=n_books)
+        buffers = []
+        try:
+            bar = tqdm(seeds, desc=f"export {dataset_id}", unit="ep", disable=not progress)
+            for i, seed in enumerate(bar):
+                obs, info = env.reset(seed=seed)
+                action = np.asarray(act(obs, info["instance"]), dtype=np.float32)
+                last, reward, terminated, truncated, _ = env.step(action)
+                buffers.append(
+                    EpisodeBuffer(  # built directly: DataCollector's step recorder needs JAX
+                        id=i,
+                        seed=seed,
+                        observations=np.stack([obs, last]),
+                        actions=action[None, :],
+                        rewards=np.array([reward]),
+                        terminations=np.array([terminated]),
+                        truncations=np.array([truncated]),
+                        infos={},
+                    )
+                )
+            with warnings.catch_warnings():  # Minari nags about an author e-mail and permalink
+                warnings.filterwarnings("ignore", message=r"`(code_permalink|author_email)` is set")
+                return minari.create_dataset_from_buffers(
+                    dataset_id=dataset_id,
+                    buffer=buffers,
+                    env=env,
+                    eval_env=env.spec,
+                    algorithm_name=name,
+                    description=description,
+                    author="bookplace",
+                    data_format="hdf5",
+                )
+        finally:
+            env.close()
+
+
+def export_dataset(
+    directory: str | Path,
+    dataset_id: str,
+    *,
+    only_success: bool = False,
+    limit: int | None = None,
+    data_path: str | Path | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> Any:
+    """Replay the stored solver placements of a ``train.py generate`` directory into Minari.
+
+    Rows without a placement (the solver returned nothing) are skipped; ``only_success`` keeps only
+    the rows the verifier accepted when labelled; ``limit`` keeps the first rows by seed.
+
+    Raises:
+        ValueError: the env's instance for a seed does not match the stored Θ (the dataset was
+            made with another generator), or nothing is left to export.
+    """
+    from bookshelf_env import Shelf
+    from bookshelf_env.env import placement_to_action
+    from learners.dataset import load
+
+    data = load(directory, allow_partial=True)
+    keep = np.all(np.isfinite(data["placement"].reshape(len(data), -1)), axis=1)
+    if only_success:
+        keep &= data["success"].astype(bool)
+    rows = np.flatnonzero(keep)[:limit]
+    if len(rows) == 0:
+        raise ValueError(f"{directory} has no rows to export (only_success={only_success})")
+    spec = data.meta["spec"]
+    shelf = Shelf()
+    order = iter(rows)  # export_rollouts plays the seeds in this order
+
+    def act(obs: np.ndarray, instance: Any) -> np.ndarray:
+        i = next(order)
+        if not np.allclose(instance.theta, data["theta"][i], atol=1e-6):
+            raise ValueError(
+                f"seed {int(data['seed'][i])}: the env's instance has Θ {instance.theta.tolist()}, the "
+                f"dataset stored {data['theta'][i].tolist()}: was {directory} made with another generator?"
+            )
+        return placement_to_action(data["placement"][i], shelf)
+
+    return export_rollouts(
+        dataset_id,
+        act,
+        data["seed"][rows],
+        n_books=spec["n_books"],
+        algorithm_name=f"{spec['label']} labels ({Path(directory).name})",
+        description=(
+            f"BookPlace-v0 N={spec['n_books']}: {len(rows)} {spec['label'].upper()} solutions from "
+            f"{directory}, one step per episode; reward -disturbance on success, -2 on failure"
+        ),
+        data_path=data_path,
+        overwrite=overwrite,
+        progress=progress,
+    )
+
+
+def load_dataset(dataset_id: str, data_path: str | Path | None = None) -> Any:
+    """``minari.load_dataset`` under ``data_path``."""
+    minari = _minari()
+    with _datasets_path(data_path):
+        return minari.load_dataset(dataset_id)
+
+
+def episode_seeds(dataset: Any) -> np.ndarray:
+    """The reset seed of every episode of a ``MinariDataset``, in episode order."""
+    meta = dataset.storage.get_episode_metadata(dataset.episode_indices)
+    return np.array([int(m["seed"]) for m in meta], dtype=np.int64)

@@ -1,0 +1,86 @@
+"""Minari export: solver rollouts written, loaded back, and equal to what the env and solver did."""
+
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from bookshelf_env import Shelf
+from bookshelf_env.env import FAILURE_REWARD, placement_to_action
+from learners.dataset import GenerationConfig, generate, load
+from solvers.constructive import constructive_placement
+
+minari = pytest.importorskip("minari")
+h5py = pytest.importorskip("h5py")
+
+from learners.minari_export import (  # noqa: E402
+    episode_seeds,
+    export_dataset,
+    export_rollouts,
+    load_dataset,
+)
+
+
+def constructive_actor(obs, instance):
+    return placement_to_action(constructive_placement(instance), Shelf())
+
+
+def test_rollouts_load_back_equal_to_the_env_and_the_actor(tmp_path):
+    seeds = [11, 12, 13]
+    export_rollouts("test/constructive-v0", constructive_actor, seeds, data_path=tmp_path, progress=False)
+    ds = load_dataset("test/constructive-v0", data_path=tmp_path)
+    assert ds.total_episodes == 3 and ds.total_steps == 3
+    assert episode_seeds(ds).tolist() == seeds
+    env = gym.make("BookPlace-v0")
+    for seed, ep in zip(seeds, ds.iterate_episodes(), strict=True):
+        obs, info = env.reset(seed=seed)
+        action = constructive_actor(obs, info["instance"])
+        _, reward, terminated, truncated, _ = env.step(action)
+        np.testing.assert_array_equal(ep.observations, np.stack([obs, obs]))
+        np.testing.assert_array_equal(ep.actions[0], action)
+        assert ep.rewards[0] == pytest.approx(reward, rel=1e-12)
+        assert ep.rewards[0] > FAILURE_REWARD  # the constructive baseline solves these
+        assert ep.terminations.tolist() == [terminated] and ep.truncations.tolist() == [truncated]
+    assert ds.recover_environment().spec.id == "BookPlace-v0"
+
+
+def test_stored_labels_replay_with_the_verdicts_they_were_stored_with(tmp_path):
+    data_dir = tmp_path / "data"
+    generate(GenerationConfig(n=4, shard_size=2, jobs=1, progress=False), data_dir)
+    rows = load(data_dir)
+    export_dataset(data_dir, "test/labels-v0", data_path=tmp_path / "minari", progress=False)
+    ds = load_dataset("test/labels-v0", data_path=tmp_path / "minari")
+    has_placement = np.all(np.isfinite(rows["placement"].reshape(len(rows), -1)), axis=1)
+    assert ds.total_episodes == int(has_placement.sum()) >= 1
+    keep = np.flatnonzero(has_placement)
+    assert episode_seeds(ds).tolist() == rows["seed"][keep].tolist()
+    for i, ep in zip(keep, ds.iterate_episodes(), strict=True):
+        np.testing.assert_allclose(ep.observations[0], rows["theta"][i], atol=1e-4)  # float32 obs
+        assert (ep.rewards[0] > FAILURE_REWARD) == bool(rows["success"][i])
+
+
+def test_an_existing_id_is_refused_unless_overwritten(tmp_path):
+    export_rollouts("test/x-v0", constructive_actor, [1], data_path=tmp_path, progress=False)
+    with pytest.raises(ValueError, match="exists already"):
+        export_rollouts("test/x-v0", constructive_actor, [2], data_path=tmp_path, progress=False)
+    export_rollouts("test/x-v0", constructive_actor, [2], data_path=tmp_path, overwrite=True, progress=False)
+    assert episode_seeds(load_dataset("test/x-v0", data_path=tmp_path)).tolist() == [2]
+
+
+def test_without_minari_the_error_names_the_extra(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "minari", None)
+    with pytest.raises(ImportError, match=r"bookplace\[minari\]"):
+        export_rollouts("test/y-v0", constructive_actor, [1], data_path=tmp_path, progress=False)
+
+
+def test_the_cli_exports_a_method_and_reports_its_success(tmp_path, capsys):
+    import train
+
+    code = train.main(
+        ["export-minari", "--method", "constructive", "--n", "3", "--dataset-id", "test/cli-v0",
+         "--data-path", str(tmp_path)]
+    )  # fmt: skip
+    assert code == 0
+    assert "3 episodes, 100.0% verified successes" in capsys.readouterr().out
+    assert train.main(["export-minari", "--dataset-id", "bad id", "--data-path", str(tmp_path)]) == 2
