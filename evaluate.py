@@ -119,17 +119,23 @@ def _knn(target: str, backend: str, k: int) -> Callable[[Args, int], Any]:
     return make
 
 
-def _coco(args: Args, size: int):
-    from learners.coco import CoCoConfig, CoCoProposer
-    from solvers.policy import SolverPolicy
+def _coco_policy(hidden: int, tag: str) -> Callable[[Args, int], Any]:
+    def make(args: Args, size: int):
+        from learners.coco import CoCoConfig, CoCoProposer
+        from solvers.policy import SolverPolicy
 
-    path = args.data_dir / "learners" / f"coco_n{args.n_books}_{size}"
-    if (path / "meta.json").exists():
-        proposer = CoCoProposer.load(path, n_books=args.n_books)
-    else:
-        proposer = CoCoProposer(CoCoConfig()).fit(training_data(args, size), progress=True)
-        proposer.save(path)
-    return SolverPolicy(_backend("pinned_qp"), proposer=proposer, k=10)
+        path = args.data_dir / "learners" / f"{tag}_n{args.n_books}_{size}"
+        if (path / "meta.json").exists():
+            proposer = CoCoProposer.load(path, n_books=args.n_books)
+        else:
+            proposer = CoCoProposer(CoCoConfig(hidden=hidden)).fit(training_data(args, size), progress=True)
+            proposer.save(path)
+        return SolverPolicy(_backend("pinned_qp"), proposer=proposer, k=10)
+
+    return make
+
+
+_coco = _coco_policy(10_000, "coco")  # the paper's (CoCo code's) layer
 
 
 def _backend(name: str):
@@ -309,6 +315,13 @@ METHODS: dict[str, Method] = {
             30000: ("95.50%", "45 ms", "182 ms", "-8631", "3.85"),
             80000: ("98.75%", "16 ms", "174 ms", "-8607", "2.57"),
         },
+    ),
+    "coco_miqp_small": Method(
+        "Data-driven MIQP (ours: small CoCo)",
+        "CoCo, 1000 hidden units, top 10",
+        "pinned QP",
+        _coco_policy(1000, "coco_small"),
+        data_driven=True,
     ),
 }
 

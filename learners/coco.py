@@ -5,7 +5,12 @@ feed-forward net 5N+2 → hidden (ReLU, dropout) → n_strategies, trained with 
 Adam. Defaults are the CoCo code's: one hidden layer of 10 000 units, dropout 0.15, lr 3e-4,
 weight decay 1e-5, batch 20, up to 50 epochs. A held-out split (10 %) picks the epoch with the
 best validation loss (early stopping, patience 10). Seeded; CPU. Online, ``propose`` returns the
-binary vectors of the top-k classes.
+binary vectors of the top-k classes. Inference is a plain numpy forward pass on float32 copies of
+the weights (a single query is too small for torch's dispatch to pay off).
+
+The paper's 10 000-unit layer makes inference cost ≈ 10 000 × (n_strategies + 17) multiply-adds:
+with thousands of strategies that is several ms on one core. ``hidden=1000`` (evaluate.py's
+``coco_miqp_small``) is the named faster option, measured side by side in BENCHMARKS.md.
 
 torch is imported lazily: install the ``learn`` extra (``pip install -e '.[learn]'``).
 """
@@ -139,26 +144,37 @@ class CoCoProposer:
             net.load_state_dict(best_state)
         net.eval()
         self.net_ = net
+        self._cache_weights()
         return self
+
+    def _cache_weights(self) -> None:
+        first, last = self.net_[0], self.net_[3]
+        self._w1 = np.ascontiguousarray(first.weight.detach().numpy().T, dtype=np.float32)
+        self._b1 = first.bias.detach().numpy().astype(np.float32)
+        self._w2 = np.ascontiguousarray(last.weight.detach().numpy().T, dtype=np.float32)
+        self._b2 = last.bias.detach().numpy().astype(np.float32)
 
     def _check_fitted(self) -> None:
         if self.net_ is None:
             raise RuntimeError("CoCoProposer is not fitted: call fit(data) or CoCoProposer.load(path)")
 
     def scores(self, theta: np.ndarray) -> np.ndarray:
-        """Class logits for one Θ."""
-        torch = _torch()
+        """Class logits for one Θ (the network in eval mode: no dropout)."""
         self._check_fitted()
-        features = (check_theta(theta, len(self.mean_)) - self.mean_) / self.std_
-        with torch.no_grad():
-            return self.net_(torch.as_tensor(features, dtype=torch.float32)[None])[0].numpy()
+        features = ((check_theta(theta, len(self.mean_)) - self.mean_) / self.std_).astype(np.float32)
+        hidden = np.maximum(features @ self._w1 + self._b1, 0.0)
+        return hidden @ self._w2 + self._b2
 
     def propose(self, theta: np.ndarray, k: int) -> list[np.ndarray]:
         """Binary vectors of the k highest-scoring strategies, best first."""
         if not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"k must be an int >= 1, got {k!r}")
         logits = self.scores(theta)
-        top = np.argsort(-logits, kind="stable")[:k]
+        if k < len(logits):  # partial sort: only the top k need ordering
+            part = np.argpartition(-logits, k - 1)[:k]
+            top = part[np.argsort(-logits[part], kind="stable")]
+        else:
+            top = np.argsort(-logits, kind="stable")
         return [self.strategies_[i].copy() for i in top]
 
     @property
@@ -196,4 +212,5 @@ class CoCoProposer:
         net.load_state_dict({k: torch.as_tensor(v) for k, v in state["net"].items()})
         net.eval()
         proposer.net_, proposer.history_, proposer.data_size_ = net, state["history"], meta.data_size
+        proposer._cache_weights()
         return proposer

@@ -80,6 +80,28 @@ def test_coco_fits_a_tiny_dataset_perfectly(tmp_path):
         KNNProposer.load(tmp_path / "coco")
 
 
+def test_coco_numpy_inference_equals_the_torch_network_and_ranks_by_score():
+    torch = pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    data = _toy(n=60)
+    rng = np.random.default_rng(1)
+    binaries = rng.integers(0, 2, (60, 130)).astype(np.int8)  # 60 distinct strategies
+    coco = CoCoProposer(CoCoConfig(hidden=64, epochs=3, val_fraction=0.0)).fit(
+        ArrayData(theta=data.theta, binaries=binaries)
+    )
+    for theta in data.theta[:5]:
+        features = torch.as_tensor((theta - coco.mean_) / coco.std_, dtype=torch.float32)[None]
+        with torch.no_grad():
+            expected = coco.net_(features)[0].numpy()
+        np.testing.assert_allclose(coco.scores(theta), expected, rtol=1e-4, atol=1e-5)
+        scores = coco.scores(theta)
+        order = np.argsort(-scores, kind="stable")[:10]
+        proposed = coco.propose(theta, 10)
+        for rank, i in enumerate(order):
+            np.testing.assert_array_equal(proposed[rank], coco.strategies_[i])
+
+
 def test_bc_fits_a_smooth_map_and_proposes_distinct_candidates(tmp_path):
     pytest.importorskip("torch")
     from learners.bc import BCConfig, BCProposer
