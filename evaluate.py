@@ -534,6 +534,7 @@ SUMMARY_COLUMNS = [
     "verified_success",
     "solver_success",
     "avg_time_ms",
+    "median_time_ms",
     "max_time_ms",
     "avg_objective",
     "avg_trials",
@@ -565,6 +566,7 @@ def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
                 "verified_success": f"{len(ok) / len(recs):.2%}",
                 "solver_success": f"{np.mean([r['solver_success'] for r in recs]):.2%}",
                 "avg_time_ms": f"{np.mean([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
+                "median_time_ms": f"{np.median([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
                 "max_time_ms": f"{np.max([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
                 "avg_objective": f"{np.mean([r['objective'] for r in ok]):.0f}" if ok else "/",
                 "avg_trials": f"{np.mean([r['trials'] for r in ok]):.2f}" if ok else "/",
@@ -586,10 +588,10 @@ def write_summary(rows: list[dict], args: Args) -> str:
         writer.writeheader()
         writer.writerows(rows)
     head = (
-        "| method | data | n | verified success | solver-claimed | avg time | max time | avg obj "
-        "| avg trials | solver | paper: success | avg time | max time | avg obj | trials |"
+        "| method | data | n | verified success | solver-claimed | avg time | median time | max time "
+        "| avg obj | avg trials | solver | paper: success | avg time | max time | avg obj | trials |"
     )
-    lines = [head, "|" + "---|" * 15]
+    lines = [head, "|" + "---|" * len(SUMMARY_COLUMNS)]
     for r in rows:
         lines.append("| " + " | ".join(str(r[c]) for c in SUMMARY_COLUMNS) + " |")
     table = "\n".join(lines)
