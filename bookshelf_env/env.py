@@ -165,9 +165,7 @@ class BookPlaceEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Judge one placement of all books; the episode then ends."""
         if self.instance is None or self._done:
-            raise RuntimeError(
-                "call reset() before step(): every BookPlace episode is one step long"
-            )
+            raise RuntimeError("call reset() before step(): every BookPlace episode is one step long")
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(

@@ -51,15 +51,11 @@ class GeneratorConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_books, int) or not 1 <= self.n_books <= 8:
-            raise ValueError(
-                f"GeneratorConfig.n_books must be an int in 1..8, got {self.n_books!r}"
-            )
+            raise ValueError(f"GeneratorConfig.n_books must be an int in 1..8, got {self.n_books!r}")
         for name in ("width_range", "height_range"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= hi):
-                raise ValueError(
-                    f"GeneratorConfig.{name} must satisfy 0 < lo <= hi, got {(lo, hi)}"
-                )
+                raise ValueError(f"GeneratorConfig.{name} must satisfy 0 < lo <= hi, got {(lo, hi)}")
         if not 0.0 <= self.straight_accept_probability <= 1.0:
             raise ValueError(
                 "GeneratorConfig.straight_accept_probability must be in [0, 1], got "
@@ -78,9 +74,7 @@ class GeneratorConfig:
         if self.max_attempts < 1 or self.rest_frames < 1:
             raise ValueError("GeneratorConfig.max_attempts and rest_frames must be >= 1")
         shelf = self.resolved_shelf
-        if (self.n_books + 1) * self.width_range[1] > shelf.width or self.height_range[
-            1
-        ] > shelf.height:
+        if (self.n_books + 1) * self.width_range[1] > shelf.width or self.height_range[1] > shelf.height:
             raise ValueError(
                 f"shelf {shelf.width}x{shelf.height} px cannot hold {self.n_books + 1} upright books "
                 f"of up to {self.width_range[1]}x{self.height_range[1]} px: instances would not all "

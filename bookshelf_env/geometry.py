@@ -34,9 +34,7 @@ class Shelf:
         for name in ("width", "height"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
-                raise ValueError(
-                    f"Shelf.{name} must be a positive finite length in px, got {value!r}"
-                )
+                raise ValueError(f"Shelf.{name} must be a positive finite length in px, got {value!r}")
 
     @property
     def left(self) -> float:
@@ -58,9 +56,7 @@ class Book:
         for name in ("width", "height"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
-                raise ValueError(
-                    f"Book.{name} must be a positive finite length in px, got {value!r}"
-                )
+                raise ValueError(f"Book.{name} must be a positive finite length in px, got {value!r}")
 
 
 def wrap_angle(theta: np.ndarray | float) -> np.ndarray | float:
@@ -118,9 +114,7 @@ def floor_gap(verts: np.ndarray) -> float:
     return float(verts[..., 1].min())
 
 
-def pack_theta(
-    stored_sizes: np.ndarray, stored_poses: np.ndarray, in_hand: np.ndarray
-) -> np.ndarray:
+def pack_theta(stored_sizes: np.ndarray, stored_poses: np.ndarray, in_hand: np.ndarray) -> np.ndarray:
     """Θ from stored sizes (N, 2: W, H), stored poses (N, 3) and the in-hand size (W, H)."""
     stored_sizes = np.asarray(stored_sizes, dtype=float).reshape(-1, 2)
     stored_poses = np.asarray(stored_poses, dtype=float).reshape(-1, 3)
@@ -138,9 +132,7 @@ def unpack_theta(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     """Inverse of :func:`pack_theta`: (stored sizes (N, 2: W, H), stored poses (N, 3), in-hand (W, H))."""
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 1 or theta.size < THETA_STRIDE + 2 or (theta.size - 2) % THETA_STRIDE:
-        raise ValueError(
-            f"Θ must be a 1-D vector of 5N + 2 entries (17 for N = 3), got shape {theta.shape}"
-        )
+        raise ValueError(f"Θ must be a 1-D vector of 5N + 2 entries (17 for N = 3), got shape {theta.shape}")
     blocks = theta[:-2].reshape(-1, THETA_STRIDE)
     poses = blocks[:, :3].copy()
     sizes = blocks[:, [4, 3]].copy()

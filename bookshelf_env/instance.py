@@ -47,16 +47,12 @@ class Instance:
             raise ValueError("an Instance needs at least one stored book")
         poses = _frozen_array(self.stored_poses, 3, "stored_poses")
         if len(poses) != len(self.stored):
-            raise ValueError(
-                f"stored_poses has {len(poses)} rows for {len(self.stored)} stored books"
-            )
+            raise ValueError(f"stored_poses has {len(poses)} rows for {len(self.stored)} stored books")
         object.__setattr__(self, "stored_poses", poses)
         if self.before_placement is not None:
             before = _frozen_array(self.before_placement, 3, "before_placement")
             if len(before) != self.n_books + 1:
-                raise ValueError(
-                    f"before_placement needs N+1 = {self.n_books + 1} rows, got {len(before)}"
-                )
+                raise ValueError(f"before_placement needs N+1 = {self.n_books + 1} rows, got {len(before)}")
             object.__setattr__(self, "before_placement", before)
 
     @property
@@ -95,9 +91,7 @@ class Instance:
                 for b, (x, y, t) in zip(self.stored, self.stored_poses.tolist(), strict=True)
             ],
             "in_hand": {"width": self.in_hand.width, "height": self.in_hand.height},
-            "before_placement": None
-            if self.before_placement is None
-            else self.before_placement.tolist(),
+            "before_placement": None if self.before_placement is None else self.before_placement.tolist(),
         }
 
     @classmethod

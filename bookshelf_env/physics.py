@@ -113,9 +113,7 @@ class ShelfWorld:
         sizes = np.asarray(sizes, dtype=float).reshape(-1, 2)
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         if len(sizes) != len(poses):
-            raise ValueError(
-                f"ShelfWorld needs one pose per book: {len(sizes)} sizes, {len(poses)} poses"
-            )
+            raise ValueError(f"ShelfWorld needs one pose per book: {len(sizes)} sizes, {len(poses)} poses")
         cfg = self.config
         space = pymunk.Space()
         space.solver_mode = pymunk.SolverMode.BASELINE

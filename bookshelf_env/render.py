@@ -89,9 +89,7 @@ def render_scene(
         )
     if verdict is not None and verdict.stability is not None:
         moved = {
-            v.books[0]
-            for v in verdict.violations
-            if v.kind in ("moved_by_physics", "turned_by_physics")
+            v.books[0] for v in verdict.violations if v.kind in ("moved_by_physics", "turned_by_physics")
         }
         if moved:
             final = vertices(instance.sizes, verdict.stability.final_poses)

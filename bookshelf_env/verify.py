@@ -136,9 +136,7 @@ def displacement_cost(instance: Instance, placement: np.ndarray) -> float:
     return float(np.sum((stored - instance.stored_poses[:, :2]) ** 2))
 
 
-def _geometry_violations(
-    instance: Instance, placement: np.ndarray, tol: Tolerances
-) -> list[Violation]:
+def _geometry_violations(instance: Instance, placement: np.ndarray, tol: Tolerances) -> list[Violation]:
     verts = vertices(instance.sizes, placement)
     found: list[Violation] = []
     n = len(placement)
@@ -165,9 +163,7 @@ def _geometry_violations(
 
 def _stability_violations(report: StabilityReport, tol: Tolerances) -> list[Violation]:
     found: list[Violation] = []
-    for i, (d, r, on) in enumerate(
-        zip(report.displacement, report.rotation, report.on_floor, strict=True)
-    ):
+    for i, (d, r, on) in enumerate(zip(report.displacement, report.rotation, report.on_floor, strict=True)):
         if d > tol.max_displacement_px:
             found.append(Violation("moved_by_physics", (i,), float(d)))
         if r > tol.max_rotation_rad:
@@ -177,9 +173,7 @@ def _stability_violations(report: StabilityReport, tol: Tolerances) -> list[Viol
     return found
 
 
-def verify(
-    instance: Instance, placement: np.ndarray, tolerances: Tolerances | None = None
-) -> Verdict:
+def verify(instance: Instance, placement: np.ndarray, tolerances: Tolerances | None = None) -> Verdict:
     """Judge a placement of all N+1 books; see the module docstring for the rules.
 
     Raises:

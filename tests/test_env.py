@@ -89,9 +89,7 @@ def test_action_and_placement_round_trip(instances):
     inst = instances[0]
     action = placement_to_action(inst.before_placement, inst.shelf)
     assert action.dtype == np.float32 and np.all(np.abs(action) <= 1)
-    np.testing.assert_allclose(
-        action_to_placement(action, inst.shelf, 3), inst.before_placement, atol=1e-4
-    )
+    np.testing.assert_allclose(action_to_placement(action, inst.shelf, 3), inst.before_placement, atol=1e-4)
 
 
 def test_render_marks_overlaps_and_moved_books(instances):

@@ -20,9 +20,7 @@ def test_instances_obey_the_recipe(instances):
     cfg = GeneratorConfig()
     for inst in instances:
         assert inst.n_books == 3 and inst.shelf.width == 176 and inst.shelf.height == 110
-        assert np.all(np.diff(inst.stored_poses[:, 0]) >= 0), (
-            "stored books are indexed left to right"
-        )
+        assert np.all(np.diff(inst.stored_poses[:, 0]) >= 0), "stored books are indexed left to right"
         assert np.all(np.abs(inst.stored_poses[:, 2]) <= np.pi / 2)
         assert abs(inst.before_placement[-1, 2]) <= cfg.max_removed_tilt
         for book in (*inst.stored, inst.in_hand):

@@ -37,6 +37,4 @@ def test_instances_are_immutable(instances):
 def test_before_placement_must_have_n_plus_one_rows(upright_scene):
     instance, _ = upright_scene
     with pytest.raises(ValueError, match="N\\+1"):
-        Instance(
-            Shelf(), instance.stored, instance.stored_poses, instance.in_hand, np.zeros((3, 3))
-        )
+        Instance(Shelf(), instance.stored, instance.stored_poses, instance.in_hand, np.zeros((3, 3)))

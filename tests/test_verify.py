@@ -113,9 +113,7 @@ def test_tolerances_are_validated():
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    arrays(np.float64, (4, 3), elements=st.floats(allow_nan=True, allow_infinity=True, width=64))
-)
+@given(arrays(np.float64, (4, 3), elements=st.floats(allow_nan=True, allow_infinity=True, width=64)))
 def test_verify_never_crashes_on_any_placement(placement):
     from bookshelf_env import Book, Instance, Shelf
 
