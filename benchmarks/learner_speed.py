@@ -1,6 +1,7 @@
 """Learner speed: KNN query time and CoCo inference time per instance, on a labelled dataset.
 
-    python benchmarks/learner_speed.py --data runs/data/n3_mpcc --coco runs/data/learners/coco_n3_1000
+    python benchmarks/learner_speed.py --data runs/data/n3_mpcc \
+        --coco runs/data/learners/coco_n3_5000 runs/data/learners/coco_small_n3_5000
 
 Targets (issue 5): KNN query ≤ 0.2 ms, CoCo inference ≤ 1 ms per instance. The CoCo artifact is
 trained with ``evaluate.py`` (or ``train.py fit``) beforehand; without ``--coco`` only KNN is timed.
@@ -9,6 +10,7 @@ trained with ``evaluate.py`` (or ``train.py fit``) beforehand; without ``--coco`
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -38,7 +40,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--data", type=Path, default=Path("runs/data/n3_mpcc"))
-    parser.add_argument("--coco", type=Path, default=None, help="a saved CoCo artifact to time")
+    parser.add_argument("--coco", type=Path, nargs="*", default=[], help="saved CoCo artifacts to time")
     parser.add_argument("--queries", type=int, default=500)
     args = parser.parse_args()
     data = load(args.data, allow_partial=True)
@@ -46,18 +48,18 @@ def main() -> None:
     train = ArrayData(theta=data["theta"][keep], x=data["x"][keep], binaries=data["binaries"][keep])
     rng = np.random.default_rng(0)
     queries = train.theta[rng.integers(0, len(keep), args.queries)] + rng.normal(0, 1.0, (args.queries, 17))
-    print(f"library: {len(keep)} solved instances from {args.data}")
+    print(f"library: {len(keep)} solved instances from {args.data}; load average {os.getloadavg()[0]:.2f}")
     print("| learner | k | median ms | p99 ms |\n|---|---|---|---|")
     for target, k in (("x", 3), ("binaries", 10)):
         knn = KNNProposer(KNNConfig(target=target)).fit(train)
         med, p99 = _time_per_call(lambda q, knn=knn, k=k: knn.propose(q, k), queries)
         print(f"| KNN ({target}) | {k} | {med:.3f} | {p99:.3f} |")
-    if args.coco is not None:
+    for path in args.coco:
         from learners.coco import CoCoProposer
 
-        coco = CoCoProposer.load(args.coco)
-        med, p99 = _time_per_call(lambda q: coco.propose(q, 10), queries)
-        name = f"CoCo ({coco.n_strategies} strategies, hidden {coco.config.hidden})"
+        coco = CoCoProposer.load(path)
+        med, p99 = _time_per_call(lambda q, coco=coco: coco.propose(q, 10), queries)
+        name = f"CoCo ({coco.n_strategies} strategies, hidden {coco.config.hidden}, {coco.data_size_} rows)"
         print(f"| {name} | 10 | {med:.3f} | {p99:.3f} |")
 
 
