@@ -109,14 +109,12 @@ def export_rollouts(
         f"on a verified placement, {FAILURE_REWARD} on a failed one"
     )
     with _datasets_path(data_path):
-        if minari.storage.get_dataset_path(dataset_id).exists():
-            if not overwrite:
-                raise ValueError(
-                    f"a Minari dataset {dataset_id!r} exists already under "
-                    f"{minari.storage.get_dataset_path()}; "
-                    "pass overwrite=True (--overwrite) or choose another id"
-                )
-            minari.delete_dataset(dataset_id)
+        exists = minari.storage.get_dataset_path(dataset_id).exists()
+        if exists and not overwrite:
+            raise ValueError(
+                f"a Minari dataset {dataset_id!r} exists already under "
+                f"{minari.storage.get_dataset_path()}; pass overwrite=True (--overwrite) or choose another id"
+            )
         from minari.data_collector import EpisodeBuffer
 
         env = gym.make("BookPlace-v0", n_books=n_books)
@@ -139,6 +137,8 @@ def export_rollouts(
                         infos={},
                     )
                 )
+            if exists:  # only now, so a rollout that fails midway leaves the old dataset in place
+                minari.delete_dataset(dataset_id)
             with warnings.catch_warnings():  # Minari nags about an author e-mail and permalink
                 warnings.filterwarnings("ignore", message=r"`(code_permalink|author_email)` is set")
                 return minari.create_dataset_from_buffers(

@@ -64,6 +64,13 @@ def test_an_existing_id_is_refused_unless_overwritten(tmp_path):
     export_rollouts("test/x-v0", constructive_actor, [1], data_path=tmp_path, progress=False)
     with pytest.raises(ValueError, match="exists already"):
         export_rollouts("test/x-v0", constructive_actor, [2], data_path=tmp_path, progress=False)
+
+    def broken(obs, instance):
+        raise RuntimeError("actor died")
+
+    with pytest.raises(RuntimeError, match="actor died"):
+        export_rollouts("test/x-v0", broken, [2], data_path=tmp_path, overwrite=True, progress=False)
+    assert episode_seeds(load_dataset("test/x-v0", data_path=tmp_path)).tolist() == [1]  # kept
     export_rollouts("test/x-v0", constructive_actor, [2], data_path=tmp_path, overwrite=True, progress=False)
     assert episode_seeds(load_dataset("test/x-v0", data_path=tmp_path)).tolist() == [2]
 
