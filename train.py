@@ -178,13 +178,16 @@ def fit(args: FitArgs) -> Path:
     elif args.learner == "coco":
         from learners.coco import CoCoConfig, CoCoProposer
 
-        learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit(train, progress=True)
+        checkpoint = Path(args.out) / "checkpoint.pt"  # rerunning an interrupted fit resumes
+        learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit(train, progress=True, checkpoint=checkpoint)
     else:
         from learners.bc import BCConfig, BCProposer
 
         learner = BCProposer(BCConfig(seed=args.seed)).fit(train)
     out = Path(args.out)
     learner.save(out)
+    if args.learner == "coco":
+        (out / "checkpoint.pt").unlink(missing_ok=True)
     (out / "fit_args.json").write_text(
         json.dumps(
             {"args": dataclasses.asdict(args), "rows": len(keep), "seconds": time.perf_counter() - start},

@@ -18,6 +18,7 @@ torch is imported lazily: install the ``learn`` extra (``pip install -e '.[learn
 from __future__ import annotations
 
 import copy
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -64,6 +65,26 @@ class CoCoConfig:
             raise ValueError("CoCoConfig.lr must be > 0 and weight_decay >= 0")
 
 
+def _fingerprint(theta: np.ndarray, labels: np.ndarray, config: CoCoConfig) -> str:
+    """What a checkpoint must have been trained on: the data and every setting."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (np.ascontiguousarray(theta, dtype=np.float64), np.ascontiguousarray(labels, dtype=np.int64)):
+        h.update(a.tobytes())
+    h.update(repr(sorted(asdict(config).items())).encode())
+    return h.hexdigest()
+
+
+def _save_checkpoint(path: str | Path, **state: Any) -> None:
+    torch = _torch()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
 def _network(n_in: int, hidden: int, n_out: int, dropout: float):
     nn = _torch().nn
     return nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Dropout(dropout), nn.Linear(hidden, n_out))
@@ -83,7 +104,23 @@ class CoCoProposer:
         self.history_: list[dict[str, float]] = []
         self.data_size_ = 0
 
-    def fit(self, data: Any, progress: bool = False) -> CoCoProposer:
+    def fit(
+        self,
+        data: Any,
+        progress: bool = False,
+        checkpoint: str | Path | None = None,
+        stop_after: int | None = None,
+    ) -> CoCoProposer:
+        """Train on ``data``; see the module docstring for the recipe.
+
+        Args:
+            checkpoint: a file to save the training state to after every epoch (atomically) and
+                to resume from: rerunning an interrupted fit with the same data and settings
+                continues where it stopped and ends with the same network as an uninterrupted
+                run. A checkpoint made from other data or settings raises ValueError.
+            stop_after: end this call after this many epochs (time budgets, tests); with a
+                checkpoint, a later call resumes.
+        """
         torch = _torch()
         cfg = self.config
         theta, binaries = training_arrays(data, "binaries")
@@ -107,14 +144,29 @@ class CoCoProposer:
         net = _network(x.shape[1], cfg.hidden, len(strategies), cfg.dropout)
         opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         loss_fn = torch.nn.CrossEntropyLoss()
-        best_loss, best_state, stale = np.inf, None, 0
-        epochs = range(cfg.epochs)
+        best_loss, best_state, stale, first = np.inf, None, 0, 0
+        self.history_ = []
+        fingerprint = _fingerprint(theta, labels, cfg)
+        if checkpoint is not None and Path(checkpoint).exists():
+            saved = torch.load(checkpoint, weights_only=False)
+            if saved["fingerprint"] != fingerprint:
+                raise ValueError(
+                    f"{checkpoint} is a CoCo checkpoint for other data or settings; delete it or "
+                    "pass another path"
+                )
+            net.load_state_dict(saved["net"])
+            opt.load_state_dict(saved["opt"])
+            gen.set_state(saved["gen"])
+            torch.set_rng_state(saved["rng"])
+            best_loss, best_state, stale = saved["best_loss"], saved["best_state"], saved["stale"]
+            self.history_, first = saved["history"], saved["epoch"] + 1
+        finished = bool(self.history_) and (n_val and stale >= cfg.patience)
+        epochs = range(first, cfg.epochs) if not finished else range(0)
         if progress:
             from tqdm import tqdm
 
-            epochs = tqdm(epochs, desc="coco epochs", unit="epoch")
-        self.history_ = []
-        for epoch in epochs:
+            epochs = tqdm(epochs, desc="coco epochs", unit="epoch", initial=first, total=cfg.epochs)
+        for done, epoch in enumerate(epochs, start=1):
             net.train()
             perm = torch.as_tensor(train)[torch.randperm(len(train), generator=gen)]
             total = 0.0
@@ -138,7 +190,23 @@ class CoCoProposer:
                 else:
                     stale += 1
             self.history_.append(record)
+            if checkpoint is not None:
+                _save_checkpoint(
+                    checkpoint,
+                    fingerprint=fingerprint,
+                    net=net.state_dict(),
+                    opt=opt.state_dict(),
+                    gen=gen.get_state(),
+                    rng=torch.get_rng_state(),
+                    best_loss=best_loss,
+                    best_state=best_state,
+                    stale=stale,
+                    history=self.history_,
+                    epoch=epoch,
+                )
             if n_val and stale >= cfg.patience:
+                break
+            if stop_after is not None and done >= stop_after:
                 break
         if best_state is not None:
             net.load_state_dict(best_state)

@@ -80,6 +80,28 @@ def test_coco_fits_a_tiny_dataset_perfectly(tmp_path):
         KNNProposer.load(tmp_path / "coco")
 
 
+def test_an_interrupted_coco_fit_resumes_to_the_same_network(tmp_path):
+    pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    data = _toy(n=40)
+    rng = np.random.default_rng(2)
+    train = ArrayData(theta=data.theta, binaries=rng.integers(0, 2, (40, 130)).astype(np.int8))
+    config = CoCoConfig(hidden=32, epochs=5, patience=50, batch_size=8)
+    whole = CoCoProposer(config).fit(train)
+    checkpoint = tmp_path / "coco.pt"
+    part = CoCoProposer(config).fit(train, checkpoint=checkpoint, stop_after=2)
+    assert len(part.history_) == 2 and checkpoint.exists()
+    resumed = CoCoProposer(config).fit(train, checkpoint=checkpoint)
+    assert [h["epoch"] for h in resumed.history_] == list(range(5))
+    assert resumed.history_ == whole.history_
+    np.testing.assert_array_equal(resumed.scores(data.theta[0]), whole.scores(data.theta[0]))
+    with pytest.raises(ValueError, match="other data or settings"):
+        CoCoProposer(CoCoConfig(hidden=32, epochs=6, patience=50, batch_size=8)).fit(
+            train, checkpoint=checkpoint
+        )
+
+
 def test_coco_numpy_inference_equals_the_torch_network_and_ranks_by_score():
     torch = pytest.importorskip("torch")
     from learners.coco import CoCoConfig, CoCoProposer
