@@ -50,10 +50,12 @@ def main() -> None:
     queries = train.theta[rng.integers(0, len(keep), args.queries)] + rng.normal(0, 1.0, (args.queries, 17))
     print(f"library: {len(keep)} solved instances from {args.data}; load average {os.getloadavg()[0]:.2f}")
     print("| learner | k | median ms | p99 ms |\n|---|---|---|---|")
-    for target, k in (("x", 3), ("binaries", 10)):
-        knn = KNNProposer(KNNConfig(target=target)).fit(train)
-        med, p99 = _time_per_call(lambda q, knn=knn, k=k: knn.propose(q, k), queries)
-        print(f"| KNN ({target}) | {k} | {med:.3f} | {p99:.3f} |")
+    for search in ("auto", "kdtree"):
+        for target, k in (("x", 3), ("binaries", 10)):
+            knn = KNNProposer(KNNConfig(target=target, search=search)).fit(train)
+            med, p99 = _time_per_call(lambda q, knn=knn, k=k: knn.propose(q, k), queries)
+            used = "brute" if knn._brute else "kdtree"
+            print(f"| KNN ({target}, {used} search) | {k} | {med:.3f} | {p99:.3f} |")
     for path in args.coco:
         from learners.coco import CoCoProposer
 

@@ -2,8 +2,11 @@
 
 Distance is Euclidean in scaled Θ. Θ mixes px (positions, sizes) and rad (angles), so by default
 each entry is divided by its standard deviation over the training set ("standard"); the paper's
-raw Euclidean distance, in which angles barely count, is ``scaling="raw"``. The library is a
-scipy cKDTree. Candidates are the neighbours' continuous solutions (``target="x"``, for the
+raw Euclidean distance, in which angles barely count, is ``scaling="raw"``. The library is kept
+as a scipy cKDTree; queries go through it (``search="kdtree"``) or through one matrix-vector
+product over the whole library (``search="brute"``). In 17 dimensions a k-d tree prunes little:
+on 5205 rows brute force measured faster (BENCHMARKS.md), so ``"auto"`` (default) uses it up to
+``BRUTE_MAX_ROWS`` rows. Candidates are the neighbours' continuous solutions (``target="x"``, for the
 MPCC) or binary vectors (``target="binaries"``, for the pinned QP), nearest first, without
 duplicates.
 """
@@ -20,6 +23,8 @@ from scipy.spatial import cKDTree
 from bookshelf_env.geometry import n_books_from_theta
 from learners.base import ArtifactMeta, check_theta, load_artifact, save_artifact, training_arrays
 
+BRUTE_MAX_ROWS = 50_000  # "auto" search: brute force up to here (≈ 1 ms per query), then the tree
+
 
 @dataclass(frozen=True)
 class KNNConfig:
@@ -27,12 +32,15 @@ class KNNConfig:
 
     target: str = "x"  # "x": continuous solutions; "binaries": binary vectors
     scaling: str = "standard"  # "standard": Θ / its training std; "raw": the paper's plain Θ
+    search: str = "auto"  # "auto", "brute" (one mat-vec over the library) or "kdtree"
 
     def __post_init__(self) -> None:
         if self.target not in ("x", "binaries"):
             raise ValueError(f"KNNConfig.target must be 'x' or 'binaries', got {self.target!r}")
         if self.scaling not in ("standard", "raw"):
             raise ValueError(f"KNNConfig.scaling must be 'standard' or 'raw', got {self.scaling!r}")
+        if self.search not in ("auto", "brute", "kdtree"):
+            raise ValueError(f"KNNConfig.search must be 'auto', 'brute' or 'kdtree', got {self.search!r}")
 
 
 class KNNProposer:
@@ -54,9 +62,26 @@ class KNNProposer:
             self.scale_ = np.where(std > 1e-9, std, 1.0)
         else:
             self.scale_ = np.ones(theta.shape[1])
-        self.tree_ = cKDTree(theta / self.scale_)
+        self._index(theta / self.scale_)
         self.targets_ = targets.astype(np.int8) if self.config.target == "binaries" else targets
         return self
+
+    def _index(self, scaled: np.ndarray) -> None:
+        self.tree_ = cKDTree(scaled)
+        self._library = np.ascontiguousarray(scaled, dtype=np.float64)
+        self._sqnorm = np.einsum("ij,ij->i", self._library, self._library)
+        search = self.config.search
+        self._brute = search == "brute" or (search == "auto" and len(scaled) <= BRUTE_MAX_ROWS)
+
+    def _nearest(self, query: np.ndarray, ask: int) -> np.ndarray:
+        """Indices of the ``ask`` nearest library rows, nearest first."""
+        if not self._brute:
+            return np.atleast_1d(self.tree_.query(query, k=ask)[1])
+        d2 = self._sqnorm - 2.0 * (self._library @ query)  # |x − q|² − |q|²: the same order
+        if ask < len(d2):
+            part = np.argpartition(d2, ask - 1)[:ask]
+            return part[np.argsort(d2[part], kind="stable")]
+        return np.argsort(d2, kind="stable")
 
     def _check_fitted(self) -> None:
         if self.tree_ is None:
@@ -71,8 +96,7 @@ class KNNProposer:
         n = self.tree_.n
         ask = min(n, k)
         while True:
-            _, idx = self.tree_.query(query, k=ask)
-            idx = np.atleast_1d(idx)
+            idx = self._nearest(query, ask)
             out: list[np.ndarray] = []
             seen: set[bytes] = set()
             for i in idx:
@@ -111,6 +135,6 @@ class KNNProposer:
         meta, state = load_artifact(path, cls.name, n_books)
         proposer = cls(KNNConfig(**meta.settings))
         proposer.scale_ = state["scale"]
-        proposer.tree_ = cKDTree(state["theta"] / state["scale"])
+        proposer._index(state["theta"] / state["scale"])
         proposer.targets_ = state["targets"]
         return proposer

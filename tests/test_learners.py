@@ -23,6 +23,16 @@ def test_knn_returns_a_training_points_own_solution_first(scaling):
             np.testing.assert_array_equal(first, getattr(data, target)[i])
 
 
+def test_knn_brute_force_and_kdtree_search_agree():
+    data = _toy(n=300)
+    brute = KNNProposer(KNNConfig(search="brute")).fit(data)
+    tree = KNNProposer(KNNConfig(search="kdtree")).fit(data)
+    rng = np.random.default_rng(3)
+    for q in data.theta[:20] + rng.normal(0, 5.0, (20, 17)):
+        for a, b in zip(brute.propose(q, 7), tree.propose(q, 7), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_knn_drops_duplicate_candidates():
     data = _toy()
     binaries = data.binaries.copy()
