@@ -170,6 +170,11 @@ def export_dataset(
     Rows without a placement (the solver returned nothing) are skipped; ``only_success`` keeps only
     the rows the verifier accepted when labelled; ``limit`` keeps the first rows by seed.
 
+    The env reads float32 actions, so a stored placement is replayed to within ~3e-6 px or rad. A
+    placement that sits exactly on a verifier limit can be judged differently after that rounding:
+    5 of the first 1000 rows of the 8500-row N = 3 dataset (4 lying books at the upright limit, one
+    chaotic physics case); the episode's reward is the replay's verdict.
+
     Raises:
         ValueError: the env's instance for a seed does not match the stored Θ (the dataset was
             made with another generator), or nothing is left to export.
