@@ -246,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = cls(**values)
         {"generate": generate, "fit": fit, "export-minari": export_minari}[ns.command](args)
-    except ValueError as e:  # bad settings: a clear message, no traceback
+    except (ValueError, FileNotFoundError) as e:  # bad settings or paths: a message, no traceback
         print(f"train.py {ns.command}: {e}", file=sys.stderr)
         return 2
     return 0

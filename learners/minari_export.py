@@ -59,6 +59,15 @@ def _datasets_path(data_path: str | Path | None) -> Iterator[None]:
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
+def _check_id(dataset_id: str) -> Any:
+    """Minari, after checking that ``dataset_id`` is well formed (before any work is done)."""
+    minari = _minari()
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    parse_dataset_id(dataset_id)  # ValueError naming the expected form
+    return minari
+
+
 def policy_actor(policy: Any) -> Actor:
     """An actor from anything with ``solve(instance) -> SolveResult`` (a ``SolverPolicy``, an
     evaluate.py method's solver) or with an SB3-style ``predict(obs)``."""
@@ -96,10 +105,7 @@ def export_rollouts(
 
     from bookshelf_env.env import FAILURE_REWARD  # importing bookshelf_env registers BookPlace-v0
 
-    minari = _minari()
-    from minari.dataset.minari_dataset import parse_dataset_id
-
-    parse_dataset_id(dataset_id)  # a malformed id fails now, not after the rollouts
+    minari = _check_id(dataset_id)
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("export_rollouts needs at least one seed")
@@ -183,6 +189,7 @@ def export_dataset(
     from bookshelf_env.env import placement_to_action
     from learners.dataset import load
 
+    _check_id(dataset_id)
     data = load(directory, allow_partial=True)
     keep = np.all(np.isfinite(data["placement"].reshape(len(data), -1)), axis=1)
     if only_success:

@@ -91,3 +91,7 @@ def test_the_cli_exports_a_method_and_reports_its_success(tmp_path, capsys):
     assert code == 0
     assert "3 episodes, 100.0% verified successes" in capsys.readouterr().out
     assert train.main(["export-minari", "--dataset-id", "bad id", "--data-path", str(tmp_path)]) == 2
+    assert "Malformed dataset ID" in capsys.readouterr().err
+    missing = ["export-minari", "--data", str(tmp_path / "none"), "--data-path", str(tmp_path)]
+    assert train.main(missing) == 2
+    assert "holds no dataset" in capsys.readouterr().err
