@@ -73,6 +73,7 @@ def _fingerprint(theta: np.ndarray, labels: np.ndarray, config: CoCoConfig) -> s
     for a in (np.ascontiguousarray(theta, dtype=np.float64), np.ascontiguousarray(labels, dtype=np.int64)):
         h.update(a.tobytes())
     h.update(repr(sorted(asdict(config).items())).encode())
+    h.update(b"adam-fused")  # the optimizer kernel: its state is what a checkpoint resumes
     return h.hexdigest()
 
 
@@ -142,7 +143,9 @@ class CoCoProposer:
         x = torch.as_tensor(features, dtype=torch.float32)
         y = torch.as_tensor(labels.reshape(-1), dtype=torch.long)
         net = _network(x.shape[1], cfg.hidden, len(strategies), cfg.dropout)
-        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        # The same Adam; the fused kernel makes CPU steps over the ~10 000 × classes output layer
+        # 2.6× faster (BENCHMARKS.md), which is what makes the paper's layer trainable here.
+        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
         loss_fn = torch.nn.CrossEntropyLoss()
         best_loss, best_state, stale, first = np.inf, None, 0, 0
         self.history_ = []
