@@ -54,8 +54,7 @@ def main() -> None:
         for target, k in (("x", 3), ("binaries", 10)):
             knn = KNNProposer(KNNConfig(target=target, search=search)).fit(train)
             med, p99 = _time_per_call(lambda q, knn=knn, k=k: knn.propose(q, k), queries)
-            used = "brute" if knn._brute else "kdtree"
-            print(f"| KNN ({target}, {used} search) | {k} | {med:.3f} | {p99:.3f} |")
+            print(f"| KNN ({target}, {knn.search_} search) | {k} | {med:.3f} | {p99:.3f} |")
     for path in args.coco:
         from learners.coco import CoCoProposer
 

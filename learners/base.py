@@ -117,3 +117,11 @@ def load_artifact(path: Path, learner: str, n_books: int | None = None) -> tuple
     with open(path / "state.pkl", "rb") as f:
         state = pickle.load(f)
     return meta, state
+
+
+def smallest_k(values: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the k smallest values, smallest first (ties in index order); a partial sort."""
+    if k >= len(values):
+        return np.argsort(values, kind="stable")
+    part = np.argpartition(values, k - 1)[:k]
+    return part[np.argsort(values[part], kind="stable")]

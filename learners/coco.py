@@ -26,7 +26,14 @@ from typing import Any
 import numpy as np
 
 from bookshelf_env.geometry import n_books_from_theta
-from learners.base import ArtifactMeta, check_theta, load_artifact, save_artifact, training_arrays
+from learners.base import (
+    ArtifactMeta,
+    check_theta,
+    load_artifact,
+    save_artifact,
+    smallest_k,
+    training_arrays,
+)
 
 
 def _torch():
@@ -240,13 +247,7 @@ class CoCoProposer:
         """Binary vectors of the k highest-scoring strategies, best first."""
         if not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"k must be an int >= 1, got {k!r}")
-        logits = self.scores(theta)
-        if k < len(logits):  # partial sort: only the top k need ordering
-            part = np.argpartition(-logits, k - 1)[:k]
-            top = part[np.argsort(-logits[part], kind="stable")]
-        else:
-            top = np.argsort(-logits, kind="stable")
-        return [self.strategies_[i].copy() for i in top]
+        return [self.strategies_[i].copy() for i in smallest_k(-self.scores(theta), k)]
 
     @property
     def n_strategies(self) -> int:

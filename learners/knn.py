@@ -3,8 +3,8 @@
 Distance is Euclidean in scaled Θ. Θ mixes px (positions, sizes) and rad (angles), so by default
 each entry is divided by its standard deviation over the training set ("standard"); the paper's
 raw Euclidean distance, in which angles barely count, is ``scaling="raw"``. The library is kept
-as a scipy cKDTree; queries go through it (``search="kdtree"``) or through one matrix-vector
-product over the whole library (``search="brute"``). In 17 dimensions a k-d tree prunes little:
+as an array; queries go through one matrix-vector product over all of it (``search="brute"``) or
+through a scipy cKDTree built on first use (``search="kdtree"``). In 17 dimensions a k-d tree prunes little:
 on 5205 rows brute force measured faster (BENCHMARKS.md), so ``"auto"`` (default) uses it up to
 ``BRUTE_MAX_ROWS`` rows. Candidates are the neighbours' continuous solutions (``target="x"``, for the
 MPCC) or binary vectors (``target="binaries"``, for the pinned QP), nearest first, without
@@ -21,7 +21,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bookshelf_env.geometry import n_books_from_theta
-from learners.base import ArtifactMeta, check_theta, load_artifact, save_artifact, training_arrays
+from learners.base import (
+    ArtifactMeta,
+    check_theta,
+    load_artifact,
+    save_artifact,
+    smallest_k,
+    training_arrays,
+)
 
 BRUTE_MAX_ROWS = 50_000  # "auto" search: brute force up to here (≈ 1 ms per query), then the tree
 
@@ -51,8 +58,9 @@ class KNNProposer:
     def __init__(self, config: KNNConfig | None = None) -> None:
         self.config = config or KNNConfig()
         self.scale_: np.ndarray | None = None
-        self.tree_: cKDTree | None = None
+        self.library_: np.ndarray | None = None  # training Θ / scale_, one row per instance
         self.targets_: np.ndarray | None = None
+        self._tree: cKDTree | None = None
 
     def fit(self, data: Any) -> KNNProposer:
         theta, targets = training_arrays(data, self.config.target)
@@ -67,24 +75,30 @@ class KNNProposer:
         return self
 
     def _index(self, scaled: np.ndarray) -> None:
-        self.tree_ = cKDTree(scaled)
-        self._library = np.ascontiguousarray(scaled, dtype=np.float64)
-        self._sqnorm = np.einsum("ij,ij->i", self._library, self._library)
+        self.library_ = np.ascontiguousarray(scaled, dtype=np.float64)
+        self._sqnorm = np.einsum("ij,ij->i", self.library_, self.library_)
+        self._tree = None
         search = self.config.search
-        self._brute = search == "brute" or (search == "auto" and len(scaled) <= BRUTE_MAX_ROWS)
+        if search == "auto":
+            search = "brute" if len(scaled) <= BRUTE_MAX_ROWS else "kdtree"
+        self.search_ = search  # the search the queries use
+
+    @property
+    def tree_(self) -> cKDTree:
+        """The library as a k-d tree, built on first use (brute-force search never needs it)."""
+        self._check_fitted()
+        if self._tree is None:
+            self._tree = cKDTree(self.library_)
+        return self._tree
 
     def _nearest(self, query: np.ndarray, ask: int) -> np.ndarray:
         """Indices of the ``ask`` nearest library rows, nearest first."""
-        if not self._brute:
+        if self.search_ == "kdtree":
             return np.atleast_1d(self.tree_.query(query, k=ask)[1])
-        d2 = self._sqnorm - 2.0 * (self._library @ query)  # |x − q|² − |q|²: the same order
-        if ask < len(d2):
-            part = np.argpartition(d2, ask - 1)[:ask]
-            return part[np.argsort(d2[part], kind="stable")]
-        return np.argsort(d2, kind="stable")
+        return smallest_k(self._sqnorm - 2.0 * (self.library_ @ query), ask)  # |x − q|² − |q|²
 
     def _check_fitted(self) -> None:
-        if self.tree_ is None:
+        if self.library_ is None:
             raise RuntimeError("KNNProposer is not fitted: call fit(data) or KNNProposer.load(path)")
 
     def propose(self, theta: np.ndarray, k: int) -> list[np.ndarray]:
@@ -92,8 +106,8 @@ class KNNProposer:
         self._check_fitted()
         if not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"k must be an int >= 1, got {k!r}")
-        query = check_theta(theta, self.tree_.m) / self.scale_
-        n = self.tree_.n
+        n, width = self.library_.shape
+        query = check_theta(theta, width) / self.scale_
         ask = min(n, k)
         while True:
             idx = self._nearest(query, ask)
@@ -113,21 +127,21 @@ class KNNProposer:
     @property
     def data_size(self) -> int:
         self._check_fitted()
-        return self.tree_.n
+        return len(self.library_)
 
     def save(self, path: Path) -> None:
         self._check_fitted()
         meta = ArtifactMeta(
             self.name,
             self.config.target,
-            n_books_from_theta(self.tree_.m),
-            self.tree_.n,
+            n_books_from_theta(self.library_.shape[1]),
+            len(self.library_),
             settings=asdict(self.config),
         )
         save_artifact(
             path,
             meta,
-            {"theta": self.tree_.data * self.scale_, "scale": self.scale_, "targets": self.targets_},
+            {"theta": self.library_ * self.scale_, "scale": self.scale_, "targets": self.targets_},
         )
 
     @classmethod
