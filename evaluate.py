@@ -80,7 +80,6 @@ def training_data(args: Args, size: int):
     Data size counts solved training instances, as in the paper. The dataset lives in
     ``--data-dir/n{N}_mpcc``; missing rows are generated (resumably) on demand.
     """
-    from learners.base import ArrayData
     from learners.dataset import GenerationConfig, generate, load
 
     directory = args.data_dir / f"n{args.n_books}_mpcc"
@@ -96,16 +95,11 @@ def training_data(args: Args, size: int):
         n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
         print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
         generate(GenerationConfig(n=n, n_books=args.n_books, jobs=args.jobs, shard_size=shard), directory)
-    data = load(directory, allow_partial=True)
-    keep = np.flatnonzero(data["success"])[:size]
-    if len(keep) < size:
-        raise RuntimeError(f"{directory} yields only {len(keep)} solved rows, fewer than {size}")
-    return ArrayData(
-        theta=data["theta"][keep],
-        x=data["x"][keep],
-        binaries=data["binaries"][keep],
-        meta={"directory": str(directory), "seeds": data["seed"][keep]},
-    )
+    train = load(directory, allow_partial=True).solved(size)
+    if len(train.theta) < size:
+        raise RuntimeError(f"{directory} yields only {len(train.theta)} solved rows, fewer than {size}")
+    train.meta["directory"] = str(directory)
+    return train
 
 
 def _knn(target: str, backend: str, k: int) -> Callable[[Args, int], Any]:

@@ -160,16 +160,12 @@ def generate(args: GenerateArgs) -> dict[str, Any]:
 
 def fit(args: FitArgs) -> Path:
     """Fit a learner on the solved rows of a dataset and save it; returns the artifact folder."""
-    from learners.base import ArrayData
     from learners.dataset import load
 
-    data = load(args.data, allow_partial=True)
-    keep = np.flatnonzero(data["success"])
-    if args.size is not None:
-        if args.size > len(keep):
-            raise ValueError(f"{args.data} has {len(keep)} solved rows, fewer than --size {args.size}")
-        keep = keep[: args.size]
-    train = ArrayData(theta=data["theta"][keep], x=data["x"][keep], binaries=data["binaries"][keep])
+    train = load(args.data, allow_partial=True).solved(args.size)
+    rows = len(train.theta)
+    if args.size is not None and rows < args.size:
+        raise ValueError(f"{args.data} has {rows} solved rows, fewer than --size {args.size}")
     start = time.perf_counter()
     if args.learner == "knn":
         from learners.knn import KNNConfig, KNNProposer
@@ -190,11 +186,11 @@ def fit(args: FitArgs) -> Path:
         (out / "checkpoint.pt").unlink(missing_ok=True)
     (out / "fit_args.json").write_text(
         json.dumps(
-            {"args": dataclasses.asdict(args), "rows": len(keep), "seconds": time.perf_counter() - start},
+            {"args": dataclasses.asdict(args), "rows": rows, "seconds": time.perf_counter() - start},
             indent=2,
         )
     )
-    print(f"fitted {args.learner} on {len(keep)} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
+    print(f"fitted {args.learner} on {rows} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
     return out
 
 

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from learners.base import ArrayData
 from learners.dataset import load
 from learners.knn import KNNConfig, KNNProposer
 
@@ -43,12 +42,11 @@ def main() -> None:
     parser.add_argument("--coco", type=Path, nargs="*", default=[], help="saved CoCo artifacts to time")
     parser.add_argument("--queries", type=int, default=500)
     args = parser.parse_args()
-    data = load(args.data, allow_partial=True)
-    keep = np.flatnonzero(data["success"])
-    train = ArrayData(theta=data["theta"][keep], x=data["x"][keep], binaries=data["binaries"][keep])
+    train = load(args.data, allow_partial=True).solved()
+    n = len(train.theta)
     rng = np.random.default_rng(0)
-    queries = train.theta[rng.integers(0, len(keep), args.queries)] + rng.normal(0, 1.0, (args.queries, 17))
-    print(f"library: {len(keep)} solved instances from {args.data}; load average {os.getloadavg()[0]:.2f}")
+    queries = train.theta[rng.integers(0, n, args.queries)] + rng.normal(0, 1.0, (args.queries, 17))
+    print(f"library: {n} solved instances from {args.data}; load average {os.getloadavg()[0]:.2f}")
     print("| learner | k | median ms | p99 ms |\n|---|---|---|---|")
     for search in ("auto", "kdtree"):
         for target, k in (("x", 3), ("binaries", 10)):

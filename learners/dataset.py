@@ -373,6 +373,22 @@ class Dataset:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
 
+    def solved(self, size: int | None = None) -> Any:
+        """The first ``size`` (default: all) verify-successful rows by seed, as a training set.
+
+        Returns a :class:`learners.base.ArrayData` with ``theta``, ``x``, ``binaries`` and the
+        rows' seeds in ``meta["seeds"]``; it holds fewer than ``size`` rows if the data has fewer.
+        """
+        from learners.base import ArrayData
+
+        keep = np.flatnonzero(self["success"])[:size]
+        return ArrayData(
+            theta=self["theta"][keep],
+            x=self["x"][keep],
+            binaries=self["binaries"][keep],
+            meta={"seeds": self["seed"][keep]},
+        )
+
 
 def load(
     directory: str | Path, expect: GenerationConfig | None = None, allow_partial: bool = False
