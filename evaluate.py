@@ -122,12 +122,7 @@ def _coco_policy(hidden: int, tag: str) -> Callable[[Args, int], Any]:
         if (path / "meta.json").exists():
             proposer = CoCoProposer.load(path, n_books=args.n_books)
         else:
-            checkpoint = path / "checkpoint.pt"  # an interrupted fit resumes from here
-            proposer = CoCoProposer(CoCoConfig(hidden=hidden)).fit(
-                training_data(args, size), progress=True, checkpoint=checkpoint
-            )
-            proposer.save(path)
-            checkpoint.unlink()
+            proposer = CoCoProposer(CoCoConfig(hidden=hidden)).fit_to(path, training_data(args, size), True)
         return SolverPolicy(_backend("pinned_qp"), proposer=proposer, k=10)
 
     return make

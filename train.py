@@ -174,16 +174,14 @@ def fit(args: FitArgs) -> Path:
     elif args.learner == "coco":
         from learners.coco import CoCoConfig, CoCoProposer
 
-        checkpoint = Path(args.out) / "checkpoint.pt"  # rerunning an interrupted fit resumes
-        learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit(train, progress=True, checkpoint=checkpoint)
+        learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit_to(args.out, train, progress=True)
     else:
         from learners.bc import BCConfig, BCProposer
 
         learner = BCProposer(BCConfig(seed=args.seed)).fit(train)
     out = Path(args.out)
-    learner.save(out)
-    if args.learner == "coco":
-        (out / "checkpoint.pt").unlink(missing_ok=True)
+    if args.learner != "coco":  # fit_to saved it already
+        learner.save(out)
     (out / "fit_args.json").write_text(
         json.dumps(
             {"args": dataclasses.asdict(args), "rows": rows, "seconds": time.perf_counter() - start},

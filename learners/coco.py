@@ -254,6 +254,15 @@ class CoCoProposer:
         self._check_fitted()
         return len(self.strategies_)
 
+    def fit_to(self, path: str | Path, data: Any, progress: bool = False) -> CoCoProposer:
+        """Fit and save the artifact in folder ``path``, checkpointing there as it trains: an
+        interrupted call, rerun, resumes; the checkpoint is removed once the artifact is saved."""
+        checkpoint = Path(path) / "checkpoint.pt"
+        self.fit(data, progress=progress, checkpoint=checkpoint)
+        self.save(path)
+        checkpoint.unlink()
+        return self
+
     def save(self, path: Path) -> None:
         self._check_fitted()
         meta = ArtifactMeta(

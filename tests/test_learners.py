@@ -112,6 +112,17 @@ def test_an_interrupted_coco_fit_resumes_to_the_same_network(tmp_path):
         )
 
 
+def test_coco_fit_to_saves_the_artifact_and_removes_its_checkpoint(tmp_path):
+    pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    data = _toy(n=30)
+    coco = CoCoProposer(CoCoConfig(hidden=16, epochs=2)).fit_to(tmp_path / "coco", data)
+    assert not (tmp_path / "coco" / "checkpoint.pt").exists()
+    again = CoCoProposer.load(tmp_path / "coco")
+    np.testing.assert_array_equal(again.scores(data.theta[0]), coco.scores(data.theta[0]))
+
+
 def test_coco_numpy_inference_equals_the_torch_network_and_ranks_by_score():
     torch = pytest.importorskip("torch")
     from learners.coco import CoCoConfig, CoCoProposer
