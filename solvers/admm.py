@@ -40,14 +40,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, Row
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, Row, shelf_key
 from solvers.mpcc import Guess, initial_guess_vector
 from solvers.result import SolveResult
 
@@ -352,10 +352,9 @@ class ADMMSolver:
         self._built: dict[tuple[int, float, float], _Built] = {}
 
     def _build(self, instance: Instance) -> _Built:
-        key = (instance.n_books, float(instance.shelf.width), float(instance.shelf.height))
+        key = shelf_key(instance)
         if key not in self._built:
-            config = replace(self.model_config, shelf_width=key[1], shelf_height=key[2])
-            model = BookshelfModel(instance.n_books, config)
+            model = BookshelfModel.for_instance(instance, self.model_config)
             miqp, nlp = _MIQPBlock(model, self.settings), _NLPBlock(model, self.settings)
             self._built[key] = _Built(model, miqp, nlp, consensus_scales(model, self.settings))
         return self._built[key]

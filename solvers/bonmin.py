@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
 from solvers.mpcc import BuiltNLP, Guess, initial_guess_vector
 from solvers.result import SolveResult
 
@@ -82,11 +82,10 @@ class BonminSolver:
         self._built: dict[tuple[int, float, float], BuiltNLP] = {}
 
     def _build(self, instance: Instance) -> BuiltNLP:
-        key = (instance.n_books, float(instance.shelf.width), float(instance.shelf.height))
+        key = shelf_key(instance)
         if key not in self._built:
             start = time.perf_counter()
-            config = replace(self.model_config, shelf_width=key[1], shelf_height=key[2])
-            model = BookshelfModel(instance.n_books, config)
+            model = BookshelfModel.for_instance(instance, self.model_config)
             lay = model.layout
             x = ca.SX.sym("x", lay.n_vars)
             p = ca.SX.sym("theta", model.theta_size)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Literal
 
@@ -446,12 +446,7 @@ class MIQPSolver:
 
     def model_for(self, instance: Instance) -> BookshelfModel:
         """The MIBLP for the instance's N and shelf."""
-        cfg = replace(
-            self.model_config,
-            shelf_width=float(instance.shelf.width),
-            shelf_height=float(instance.shelf.height),
-        )
-        return BookshelfModel(instance.n_books, cfg)
+        return BookshelfModel.for_instance(instance, self.model_config)
 
     @cached_property
     def _families(self) -> tuple[str, ...]:

@@ -21,7 +21,7 @@ exact rows (z rounded) for a numeric solution vector.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any, Literal, NamedTuple
 
@@ -213,12 +213,28 @@ def _cos(value: Any) -> Any:
     return casadi.cos(value)
 
 
+def shelf_key(instance: Any) -> tuple[int, float, float]:
+    """(N, shelf width, shelf height): what a model built for an instance depends on besides its
+    ``ModelConfig``, so solvers key their built-once structures on it."""
+    return (instance.n_books, float(instance.shelf.width), float(instance.shelf.height))
+
+
 class BookshelfModel:
     """The MIBLP for N stored books and one in hand: layout, bounds, rows A–L, objective."""
 
     def __init__(self, n_books: int = 3, config: ModelConfig | None = None) -> None:
         self.layout = Layout(int(n_books))
         self.config = config or ModelConfig()
+
+    @classmethod
+    def for_instance(cls, instance: Any, config: ModelConfig | None = None) -> BookshelfModel:
+        """The model for an instance's N and shelf, the other constants from ``config``."""
+        config = replace(
+            config or ModelConfig(),
+            shelf_width=float(instance.shelf.width),
+            shelf_height=float(instance.shelf.height),
+        )
+        return cls(instance.n_books, config)
 
     @property
     def n_books(self) -> int:

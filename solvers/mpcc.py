@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -28,7 +28,7 @@ import numpy as np
 
 from bookshelf_env.instance import Instance
 from solvers.guesses import guess_from_placement, guess_from_solution, manual_guess, zero_guess
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
 from solvers.result import SolveResult
 
 WARM_START_IPOPT = {
@@ -132,10 +132,9 @@ class MPCCSolver:
         return self._build(instance).model
 
     def _build(self, instance: Instance, warm: bool = False) -> BuiltNLP:
-        key = (instance.n_books, float(instance.shelf.width), float(instance.shelf.height), warm)
+        key = (*shelf_key(instance), warm)
         if key not in self._built:
-            config = replace(self.model_config, shelf_width=key[1], shelf_height=key[2])
-            self._built[key] = self._build_nlp(BookshelfModel(instance.n_books, config), warm)
+            self._built[key] = self._build_nlp(BookshelfModel.for_instance(instance, self.model_config), warm)
         return self._built[key]
 
     def _build_nlp(self, model: BookshelfModel, warm: bool) -> BuiltNLP:

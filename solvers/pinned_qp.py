@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,7 @@ import scipy.sparse as sp
 
 from bookshelf_env.instance import Instance
 from solvers.miqp import BinaryLayout, GridConfig, Poly, bilinear_monomials, poly_rows
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
 from solvers.result import SolveResult
 
 PERSISTENT_BACKENDS = ("piqp", "osqp")
@@ -345,15 +345,13 @@ class PinnedQP:
         self._polisher: Any = None
 
     # ---- structure and per-instance data ----
-    def _key(self, instance: Instance) -> tuple:
-        return (instance.n_books, float(instance.shelf.width), float(instance.shelf.height))
-
     def structure(self, instance: Instance) -> _Structure:
-        key = self._key(instance)
+        key = shelf_key(instance)
         if key not in self._structures:
-            cfg = replace(self.model_config, shelf_width=key[1], shelf_height=key[2])
             self._structures[key] = _Structure(
-                BookshelfModel(key[0], cfg), self.grid, self.settings.product_form
+                BookshelfModel.for_instance(instance, self.model_config),
+                self.grid,
+                self.settings.product_form,
             )
         return self._structures[key]
 
@@ -533,7 +531,7 @@ class PinnedQP:
                 wall_time=time.perf_counter() - start,
                 binaries=np.asarray(guess, dtype=np.int8),
             )
-        key = (*self._key(instance), self.settings.backend)
+        key = (*shelf_key(instance), self.settings.backend)
         status, u, solver_time, iters = self._solve_backend(key, st, d)
         residual = self.residual(st, d, u) if u is not None and np.all(np.isfinite(u)) else np.inf
         found = residual <= self.settings.feas_tol and status in ("solved", "optimal", "solved inaccurate")

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
 from solvers.result import SolveResult
 
 
@@ -52,10 +52,9 @@ class ExactPolisher:
         self._built: dict[tuple, tuple] = {}
 
     def _build(self, instance: Instance) -> tuple:
-        key = (instance.n_books, float(instance.shelf.width), float(instance.shelf.height))
+        key = shelf_key(instance)
         if key not in self._built:
-            cfg = replace(self.model_config, shelf_width=key[1], shelf_height=key[2])
-            model = BookshelfModel(key[0], cfg)
+            model = BookshelfModel.for_instance(instance, self.model_config)
             x = ca.SX.sym("x", model.layout.n_vars)
             p = ca.SX.sym("theta", model.theta_size)
             # ---- exact rows with z as (bound-fixed) variables; G holds trivially for one-hot z ----
