@@ -7,20 +7,23 @@ Writes into --out: results.jsonl (one record per method, data size and instance;
 where it stopped), summary.md and summary.csv (success as judged by ``verify`` beside the solver's
 own claim, times, objective, trials, and the paper's numbers), and PNG plots. Success is never a
 solver's status: every record's ``verified_success`` comes from ``bookshelf_env.verify``.
+
+A thin command line over the library: the methods are the policies of :mod:`policies`
+(``policies.available_policies()``; add one with ``policies.register_policy``, by import path for
+``--jobs 2``), training data comes from :func:`learners.dataset.solved_training_set`; this script
+parses arguments, keeps the files and writes the tables and plots.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import json
 import os
 import platform
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,10 +31,12 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from bookshelf_env import GeneratorConfig, Instance, sample_instance, verify
+from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_instance, verify
+from policies import available_policies, fitted_learner, make_policy, policy_spec
+from policies.cli import add_dataclass_arguments, dataclass_values
+from policies.registry import PolicySpec, add_spec
 from solvers.result import SolveResult
 
-TEST_SEED_OFFSET = 1_000_000  # test instances use seeds from here; training data stays below
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
 QUICK_METHODS = (
     "constructive",
@@ -45,313 +50,40 @@ QUICK_METHODS = (
 
 
 @dataclass(frozen=True)
-class Method:
-    """A row family of Table I: how to build its solver, and what the paper reported for it."""
-
-    label: str  # the paper's method column
-    note: str  # the paper's note column
-    solver: str  # the backend(s) doing the work here
-    make: Callable[[Args, int], Any]  # (args, data size) -> object with solve(instance) -> SolveResult
-    data_driven: bool = False
-    needs_before_scene: bool = False  # reads privileged information Θ does not carry
-    paper: dict[int, tuple[str, str, str, str, str]] = field(default_factory=dict)
-    # data size -> paper's (success, avg time, max time, avg objective, avg trials)
-
-
-def _constructive(args: Args, size: int):
-    from solvers.constructive import ConstructiveSolver
-
-    return ConstructiveSolver()
-
-
-def _mpcc(guess: str) -> Callable[[Args, int], Any]:
-    def make(args: Args, size: int):
-        from solvers.mpcc import MPCCSolver
-        from solvers.policy import SolverPolicy
-
-        return SolverPolicy(MPCCSolver(), guess=guess)
-
-    return make
-
-
-def training_data(args: Args, size: int):
-    """The first ``size`` verified-successful rows (by seed) of the cached MPCC-labelled dataset.
-
-    Data size counts solved training instances, as in the paper. The dataset lives in
-    ``--data-dir/n{N}_mpcc``; missing rows are generated (resumably) on demand.
-    """
-    from learners.dataset import GenerationConfig, generate, load
-
-    directory = args.data_dir / f"n{args.n_books}_mpcc"
-    have, rows, rate, shard = 0, 0, 0.6, 50
-    for _ in range(10):  # each round re-estimates the solved rate from what was labelled so far
-        if (directory / "meta.json").exists():
-            shard = json.loads((directory / "meta.json").read_text())["spec"]["shard_size"]
-            data = load(directory, allow_partial=True)
-            have, rows = int(data["success"].sum()), len(data)
-            rate = max(0.05, float(data["success"].mean())) if rows else rate
-        if have >= size:
-            break
-        n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
-        print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
-        generate(GenerationConfig(n=n, n_books=args.n_books, jobs=args.jobs, shard_size=shard), directory)
-    train = load(directory, allow_partial=True).solved(size)
-    if len(train.theta) < size:
-        raise RuntimeError(f"{directory} yields only {len(train.theta)} solved rows, fewer than {size}")
-    train.meta["directory"] = str(directory)
-    return train
-
-
-def _knn(target: str, backend: str, k: int) -> Callable[[Args, int], Any]:
-    def make(args: Args, size: int):
-        from learners.knn import KNNConfig, KNNProposer
-        from solvers.policy import SolverPolicy
-
-        proposer = KNNProposer(KNNConfig(target=target)).fit(training_data(args, size))
-        return SolverPolicy(_backend(backend), proposer=proposer, k=k)
-
-    return make
-
-
-def _coco_policy(hidden: int, tag: str) -> Callable[[Args, int], Any]:
-    def make(args: Args, size: int):
-        from learners.coco import CoCoConfig, CoCoProposer
-        from solvers.policy import SolverPolicy
-
-        path = args.data_dir / "learners" / f"{tag}_n{args.n_books}_{size}"
-        if (path / "meta.json").exists():
-            proposer = CoCoProposer.load(path, n_books=args.n_books)
-        else:
-            proposer = CoCoProposer(CoCoConfig(hidden=hidden)).fit_to(path, training_data(args, size), True)
-        return SolverPolicy(_backend("pinned_qp"), proposer=proposer, k=10)
-
-    return make
-
-
-_coco = _coco_policy(10_000, "coco")  # the paper's (CoCo code's) layer
-
-
-def _backend(name: str):
-    if name == "mpcc":
-        from solvers.mpcc import MPCCSolver
-
-        return MPCCSolver()
-    if name == "pinned_qp_polish":
-        from solvers.polish import PolishedPinnedQP
-
-        return PolishedPinnedQP()
-    from solvers.pinned_qp import PinnedQP
-
-    return PinnedQP()
-
-
-def _bc_mpcc(args: Args, size: int):
-    from learners.bc import BCConfig, BCProposer
-    from solvers.policy import SolverPolicy
-
-    path = args.data_dir / "learners" / f"bc_n{args.n_books}_{size}"
-    if (path / "meta.json").exists():
-        proposer = BCProposer.load(path, n_books=args.n_books)
-    else:
-        proposer = BCProposer(BCConfig(ensemble=3)).fit(training_data(args, size))
-        proposer.save(path)
-    return SolverPolicy(_backend("mpcc"), proposer=proposer, k=3)
-
-
-def _admm(args: Args, size: int):
-    from solvers.admm import ADMMSolver
-    from solvers.policy import SolverPolicy
-
-    return SolverPolicy(ADMMSolver(), guess="manual")
-
-
-def _bonmin(args: Args, size: int):
-    from solvers.bonmin import BonminSolver
-    from solvers.policy import SolverPolicy
-
-    return SolverPolicy(BonminSolver(), guess="manual")
-
-
-def _miqp_full(args: Args, size: int):
-    from solvers.miqp import MIQPSolver
-    from solvers.policy import SolverPolicy
-
-    return SolverPolicy(MIQPSolver(), guess=None)
-
-
-class DirectPolicy:
-    """A regressor's solution vector read as a placement, with no solver: the learner alone.
-
-    ``found`` is True whenever a placement came out (a regressor claims nothing), so only
-    ``verify`` says whether it worked.
-    """
-
-    def __init__(self, proposer: Any, n_books: int) -> None:
-        from solvers.model import BookshelfModel
-
-        self.proposer, self.model = proposer, BookshelfModel(n_books)
-
-    def solve(self, instance: Instance) -> SolveResult:
-        start = time.perf_counter()
-        placement = self.model.placement(self.proposer.predict(instance.theta))
-        elapsed = time.perf_counter() - start
-        return SolveResult(True, placement, None, "regressed", 1, elapsed, elapsed)
-
-
-def _bc_direct(args: Args, size: int):
-    return DirectPolicy(_bc_mpcc(args, size).proposer, args.n_books)
-
-
-def _mpcc_constructive(args: Args, size: int):
-    from solvers.constructive import ConstructiveProposer
-    from solvers.mpcc import MPCCSolver
-    from solvers.policy import SolverPolicy
-
-    shelf = GeneratorConfig(n_books=args.n_books).resolved_shelf  # Θ does not carry the shelf
-    return SolverPolicy(MPCCSolver(), proposer=ConstructiveProposer(shelf), k=1, shelf=shelf)
-
-
-METHODS: dict[str, Method] = {
-    "constructive": Method("Constructive", "gap, else all upright", "rule", _constructive),
-    "mpcc_zero": Method(
-        "Zero-guess MPCC",
-        "zero initial guess",
-        "IPOPT",
-        _mpcc("zero"),
-        paper={0: ("<1%", "/", "/", "/", "/")},
-    ),
-    "mpcc_manual": Method(
-        "Manual-guess MPCC",
-        "one manual guess",
-        "IPOPT",
-        _mpcc("manual"),
-        needs_before_scene=True,
-        paper={0: ("78.25%", "29 ms", "198 ms", "-8620", "1")},
-    ),
-    "mpcc_constructive": Method(
-        "Constructive-guess MPCC (ours)",
-        "constructive placement as the guess; Θ only",
-        "IPOPT",
-        _mpcc_constructive,
-    ),
-    "admm": Method(
-        "ADMM",
-        "ADMM for MINLP, manual guess",
-        "SCIP+IPOPT",
-        _admm,
-        needs_before_scene=True,
-        paper={0: ("96.5%", "260 ms", "1.29 s", "-7250", "4.73")},
-    ),
-    "bonmin": Method(
-        "Bonmin (B-BB)",
-        "exact MIBLP, manual guess",
-        "Bonmin",
-        _bonmin,
-        needs_before_scene=True,
-    ),
-    "miqp_full": Method(
-        "Full MIQP",
-        "SCIP, 60 s limit, MPCC start (cold: no solution in 60 s)",
-        "SCIP",
-        _miqp_full,
-        needs_before_scene=True,
-    ),
-    "knn_mpcc": Method(
-        "Data-driven MPCC",
-        "KNN top 3",
-        "IPOPT",
-        _knn("x", "mpcc", 3),
-        data_driven=True,
-        paper={
-            100: ("93.25%", "61 ms", "257 ms", "-7982", "1.27"),
-            500: ("97.75%", "30 ms", "128 ms", "-8492", "1.05"),
-            1000: ("99.40%", "28 ms", "110 ms", "-8506", "1.02"),
-        },
-    ),
-    "knn_miqp": Method(
-        "Data-driven MIQP",
-        "KNN top 10",
-        "pinned QP",
-        _knn("binaries", "pinned_qp", 10),
-        data_driven=True,
-        paper={},  # the paper: "similar to CoCo", no numbers
-    ),
-    "knn_miqp_polish": Method(
-        "Data-driven MIQP + polish (ours)",
-        "KNN top 10, pinned QP then exact polish",
-        "PIQP+IPOPT",
-        _knn("binaries", "pinned_qp_polish", 10),
-        data_driven=True,
-    ),
-    "bc_mpcc": Method(
-        "BC-warm-started MPCC (ours)",
-        "behaviour cloning, ensemble of 3, top 3",
-        "IPOPT",
-        _bc_mpcc,
-        data_driven=True,
-    ),
-    "bc_direct": Method(
-        "BC as a direct policy (ours)",
-        "behaviour cloning, placement read off x, no solver",
-        "none",
-        _bc_direct,
-        data_driven=True,
-    ),
-    "coco_miqp": Method(
-        "Data-driven MIQP",
-        "CoCo top 10",
-        "pinned QP",
-        _coco,
-        data_driven=True,
-        paper={
-            15000: ("94.50%", "65 ms", "190 ms", "-8637", "4.85"),
-            30000: ("95.50%", "45 ms", "182 ms", "-8631", "3.85"),
-            80000: ("98.75%", "16 ms", "174 ms", "-8607", "2.57"),
-        },
-    ),
-    "coco_miqp_small": Method(
-        "Data-driven MIQP (ours: small CoCo)",
-        "CoCo, 1000 hidden units, top 10",
-        "pinned QP",
-        _coco_policy(1000, "coco_small"),
-        data_driven=True,
-    ),
-}
-
-
-def register_method(name: str, method: Method, overwrite: bool = False) -> None:
-    """Add a method (e.g. a plugged-in proposer or SB3 model) to the sweep under ``name``.
-
-    Registered methods live in this process: run them with ``--jobs 1``.
-    """
-    if not name or not name.replace("_", "").isalnum() or name != name.lower():
-        raise ValueError(f"method ids are short lowercase names like 'knn_mpcc', got {name!r}")
-    if name in METHODS and not overwrite:
-        raise ValueError(f"method {name!r} is already registered (pass overwrite=True to replace it)")
-    METHODS[name] = method
-
-
-@dataclass(frozen=True)
 class Args:
     """Command-line arguments (each field is a flag of the same name)."""
 
-    out: Path = Path("runs/eval")  # output folder
-    methods: tuple[str, ...] = ()  # method ids; empty: every available method
-    sizes: tuple[int, ...] = (100, 500, 1000)  # training sizes for data-driven methods
-    n_test: int = 400  # test instances
-    n_books: int = 3  # stored books N
-    seed: int = 0  # test seeds are TEST_SEED_OFFSET + seed + i
-    theta_file: Path | None = None  # evaluate on Θ vectors from a .npy/.json/.csv file instead
-    data_dir: Path = Path("runs/data")  # cache of training data and learners
-    jobs: int = 1  # worker processes
-    quick: bool = False  # 20 instances, small sizes: the README's main command
-    pictures: int = 3  # solved shelves drawn per method
-    summary_only: bool = False  # no solving: summarise what results.jsonl in --out already holds
+    out: Path = field(default=Path("runs/eval"), metadata={"help": "output folder (results.jsonl resumes)"})
+    methods: tuple[str, ...] = field(
+        default=(), metadata={"help": "policy ids (see policies.available_policies()); empty: all"}
+    )
+    sizes: tuple[int, ...] = field(
+        default=(100, 500, 1000),
+        metadata={"help": "training sizes (solved instances) of data-driven methods"},
+    )
+    n_test: int = field(default=400, metadata={"help": "test instances"})
+    n_books: int = field(default=3, metadata={"help": "stored books N (the shelf is derived from it)"})
+    seed: int = field(default=0, metadata={"help": "test seeds are TEST_SEED_OFFSET + seed + i"})
+    theta_file: Path | None = field(
+        default=None, metadata={"help": "evaluate on Θ rows of a .npy/.json/.csv file instead"}
+    )
+    data_dir: Path = field(
+        default=Path("runs/data"), metadata={"help": "cache of training data and learners"}
+    )
+    jobs: int = field(default=1, metadata={"help": "worker processes"})
+    quick: bool = field(
+        default=False, metadata={"help": "20 instances, 100 training instances, the quick methods"}
+    )
+    pictures: int = field(default=3, metadata={"help": "solved shelves drawn per method"})
+    summary_only: bool = field(
+        default=False, metadata={"help": "no solving: summarise what results.jsonl in --out holds"}
+    )
 
     def __post_init__(self) -> None:
-        unknown = [m for m in self.methods if m not in METHODS]
+        known = available_policies()
+        unknown = [m for m in self.methods if m not in known]
         if unknown:
-            raise ValueError(f"unknown method(s) {unknown}; available: {sorted(METHODS)}")
+            raise ValueError(f"unknown method(s) {unknown}; available: {known}")
         if self.n_test < 1 or self.jobs < 1 or self.n_books < 1:
             raise ValueError("--n-test, --jobs and --n-books must be >= 1")
         if any(s < 1 for s in self.sizes):
@@ -363,26 +95,13 @@ def parse_args(argv: list[str] | None = None) -> Args:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    defaults = Args()
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = getattr(defaults, f.name)
-        if f.type == "bool":
-            parser.add_argument(flag, action="store_true")
-        elif f.name in ("methods", "sizes"):
-            kind = int if f.name == "sizes" else str
-            parser.add_argument(flag, nargs="+", type=kind, default=list(default))
-        elif f.name in ("out", "data_dir", "theta_file"):
-            parser.add_argument(flag, type=Path, default=default)
-        else:
-            parser.add_argument(flag, type=int, default=default)
-    ns = vars(parser.parse_args(argv))
-    ns["methods"], ns["sizes"] = tuple(ns["methods"]), tuple(ns["sizes"])
-    if ns["quick"]:
-        ns["n_test"] = min(ns["n_test"], 20)
-        ns["sizes"] = (100,)
-        ns["methods"] = ns["methods"] or QUICK_METHODS
-    return Args(**ns)
+    add_dataclass_arguments(parser, Args)
+    values = dataclass_values(parser.parse_args(argv), Args)
+    if values["quick"]:
+        values["n_test"] = min(values["n_test"], 20)
+        values["sizes"] = (100,)
+        values["methods"] = values["methods"] or QUICK_METHODS
+    return Args(**values)
 
 
 # ---- test set -------------------------------------------------------------------------------
@@ -422,12 +141,14 @@ def record(method: str, size: int, seed: int, inst: Instance, result: SolveResul
     return {
         "method": method,
         "data_size": size,
+        "n_books": inst.n_books,
         "seed": seed,
         "theta": inst.theta.tolist(),
         "instance": inst.to_dict(),
         "placement": None if result.placement is None else np.asarray(result.placement).tolist(),
         "verified_success": bool(verdict is not None and verdict.success),
         "solver_success": bool(result.found),
+        "any_candidate_claimed": bool(result.extras.get("any_claimed", result.found)),
         "solver_status": result.status,
         "objective": None if verdict is None else verdict.objective,
         "cost": None if verdict is None else verdict.cost,
@@ -440,24 +161,42 @@ def record(method: str, size: int, seed: int, inst: Instance, result: SolveResul
 
 
 CHUNK = 5  # instances per unit of work: the granularity of progress and of resuming
-_SOLVERS: dict[tuple[str, int], Any] = {}  # per process: each (method, size) is built once
+_POLICIES: dict[tuple[str, int], Any] = {}  # per process: each (method, size) is built once
 
 
-def solver_for(args: Args, method: str, size: int):
-    """The method's solver (or policy) for ``size``, built once per process."""
+def training_data(args: Args, size: int):
+    """The first ``size`` solved rows of the cached MPCC-labelled dataset of N (labelled on demand)."""
+    from learners.dataset import solved_training_set
+
+    return solved_training_set(args.data_dir / f"n{args.n_books}_mpcc", size, args.n_books, args.jobs)
+
+
+def policy_for(args: Args, method: str, size: int):
+    """The method's policy for ``size``, built once per process; slow learners are cached on disk."""
     key = (method, size)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = METHODS[method].make(args, size)
-    return _SOLVERS[key]
+    if key not in _POLICIES:
+        spec = policy_spec(method)
+        learner = None
+        if spec.needs_data:
+            path = None
+            if spec.cache is not None:
+                path = args.data_dir / "learners" / f"{spec.cache}_n{args.n_books}_{size}"
+            have = path is not None and (path / "meta.json").exists()
+            data = None if have else training_data(args, size)
+            learner = fitted_learner(method, data, path, n_books=args.n_books)
+        _POLICIES[key] = make_policy(method, n_books=args.n_books, learner=learner)
+    return _POLICIES[key]
 
 
-def _run_chunk(job: tuple[Args, str, int, list[tuple[int, dict]]]) -> list[dict]:
-    args, method, size, items = job
-    solver = solver_for(args, method, size)
+def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]]]) -> list[dict]:
+    args, spec, size, items = job
+    if spec.name not in available_policies():
+        add_spec(spec)  # a worker process learns an entry registered by import path in the parent
+    policy = policy_for(args, spec.name, size)
     out = []
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
-        out.append(record(method, size, seed, inst, solver.solve(inst), METHODS[method].solver))
+        out.append(record(spec.name, size, seed, inst, policy.solve(inst), spec.solver))
     return out
 
 
@@ -484,18 +223,23 @@ def run(args: Args) -> list[dict]:
     tmp.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
     os.replace(tmp, path)
     tests = test_set(args)
-    methods = args.methods or tuple(METHODS)
+    methods = args.methods or tuple(available_policies())
     jobs = []
     for method in methods:
-        spec = METHODS[method]
+        spec = policy_spec(method)
+        if args.jobs > 1 and not spec.portable:
+            raise ValueError(
+                f"method {method!r} was registered with a factory worker processes cannot import: register "
+                "it by import path (register_policy(name, 'package.module:function')) or use --jobs 1"
+            )
         if spec.needs_before_scene and args.theta_file is not None:
             print(f"skipping {method}: it reads the before-scene, which a Θ file does not carry")
             continue
-        for size in args.sizes if spec.data_driven else (0,):
+        for size in args.sizes if spec.needs_data else (0,):
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s) not in done]
-            if todo and spec.data_driven and args.jobs > 1:
-                solver_for(args, method, size)  # data and learners are made (and cached) once, here
-            jobs += [(args, method, size, todo[k : k + CHUNK]) for k in range(0, len(todo), CHUNK)]
+            if todo and spec.needs_data and args.jobs > 1:
+                policy_for(args, method, size)  # data and learners are made (and cached) once, here
+            jobs += [(args, spec, size, todo[k : k + CHUNK]) for k in range(0, len(todo), CHUNK)]
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
         if args.jobs == 1:
@@ -526,6 +270,7 @@ SUMMARY_COLUMNS = [
     "n",
     "verified_success",
     "solver_success",
+    "any_candidate_claimed",
     "avg_time_ms",
     "median_time_ms",
     "max_time_ms",
@@ -543,14 +288,17 @@ SUMMARY_COLUMNS = [
 def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
     """One row per (method, data size). Times, objective and trials are over verified successes."""
     rows = []
+    order = available_policies()
     keys = sorted(
-        {(r["method"], r["data_size"]) for r in records}, key=lambda k: (list(METHODS).index(k[0]), k[1])
+        {(r["method"], r["data_size"]) for r in records},
+        key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[0], k[1]),
     )
     for method, size in keys:
         recs = [r for r in records if r["method"] == method and r["data_size"] == size]
         ok = [r for r in recs if r["verified_success"]]
         # The paper's Table I is for N = 3 only.
-        paper = METHODS[method].paper.get(size, ("",) * 5) if n_books == 3 else ("",) * 5
+        table = policy_spec(method).paper if method in order and n_books == 3 else {}
+        paper = table.get(size, ("",) * 5)
         rows.append(
             {
                 "method": method,
@@ -558,6 +306,10 @@ def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
                 "n": len(recs),
                 "verified_success": f"{len(ok) / len(recs):.2%}",
                 "solver_success": f"{np.mean([r['solver_success'] for r in recs]):.2%}",
+                # the paper's rule; records written before this column have the returned candidate's claim
+                "any_candidate_claimed": (
+                    f"{np.mean([r.get('any_candidate_claimed', r['solver_success']) for r in recs]):.2%}"
+                ),
                 "avg_time_ms": f"{np.mean([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
                 "median_time_ms": f"{np.median([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
                 "max_time_ms": f"{np.max([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
@@ -581,7 +333,8 @@ def write_summary(rows: list[dict], args: Args) -> str:
         writer.writeheader()
         writer.writerows(rows)
     head = (
-        "| method | data | n | verified success | solver-claimed | avg time | median time | max time "
+        "| method | data | n | verified success | solver-claimed (returned) | solver-claimed (any candidate, "
+        "the paper's rule) | avg time | median time | max time "
         "| avg obj | avg trials | solver | paper: success | avg time | max time | avg obj | trials |"
     )
     lines = [head, "|" + "---|" * len(SUMMARY_COLUMNS)]
@@ -614,7 +367,9 @@ def write_plots(records: list[dict], args: Args) -> None:
 
     from bookshelf_env.render import render_scene
 
-    methods = [m for m in METHODS if any(r["method"] == m for r in records)]
+    order = available_policies()
+    methods = [m for m in order if any(r["method"] == m for r in records)]
+    data_driven = {m: policy_spec(m).needs_data for m in methods}
     fig, ax = plt.subplots(figsize=(6, 4))
     for m in methods:
         sizes = sorted({r["data_size"] for r in records if r["method"] == m})
@@ -622,13 +377,13 @@ def write_plots(records: list[dict], args: Args) -> None:
             np.mean([r["verified_success"] for r in records if r["method"] == m and r["data_size"] == s])
             for s in sizes
         ]
-        if METHODS[m].data_driven:
+        if data_driven[m]:
             ax.plot(sizes, rates, marker="o", label=m)
         else:
             ax.axhline(
                 rates[0], linestyle="--", linewidth=1, label=f"{m} (no data)", color=f"C{methods.index(m)}"
             )
-    if any(METHODS[m].data_driven for m in methods):
+    if any(data_driven[m] for m in methods):
         ax.set_xscale("log")
     ax.set(
         xlabel="training instances (solved)",
@@ -644,7 +399,7 @@ def write_plots(records: list[dict], args: Args) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     groups = [
         (
-            f"{m}\n{s}" if METHODS[m].data_driven else m,
+            f"{m}\n{s}" if data_driven[m] else m,
             [r["solve_time_s"] * 1e3 for r in records if r["method"] == m and r["data_size"] == s],
         )
         for m in methods
@@ -674,7 +429,11 @@ def write_plots(records: list[dict], args: Args) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = parse_args(argv)
+    try:
+        args = parse_args(argv)
+    except ValueError as e:  # a bad flag value: one line and the usage exit code, no traceback
+        print(f"evaluate.py: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     if args.summary_only:
         records = list(load_done(args.out / "results.jsonl").values())
         records = [r for r in records if not args.methods or r["method"] in args.methods]

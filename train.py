@@ -23,9 +23,11 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any
 
 import numpy as np
+
+from policies.cli import add_dataclass_arguments, dataclass_values
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,7 @@ class FitArgs:
     out: str = field(
         default="runs/learners/knn_n3", metadata={"help": "artifact directory (meta.json, state.pkl)"}
     )
-    size: int | None = field(default=None, metadata={"help": "use the first SIZE solved rows (default: all)"})
+    size: int | None = field(default=None, metadata={"help": "use the first SIZE solved rows (None: all)"})
     target: str = field(
         default="x", metadata={"help": "knn only: x (MPCC warm starts) or binaries (pinned QP)"}
     )
@@ -84,7 +86,7 @@ class ExportArgs:
         default="runs/data/n3_mpcc", metadata={"help": "replay this dataset's stored solver placements"}
     )
     method: str | None = field(
-        default=None, metadata={"help": "instead, roll out this evaluate.py method (e.g. mpcc_constructive)"}
+        default=None, metadata={"help": "instead, roll out this policy (e.g. mpcc_constructive)"}
     )
     n: int | None = field(
         default=None, metadata={"help": "episodes (default: every stored row; 100 with --method)"}
@@ -115,17 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     for name, cls in SUBCOMMANDS.items():
-        p = sub.add_parser(name, help=cls.__doc__)
-        hints = get_type_hints(cls)
-        for f in dataclasses.fields(cls):
-            flag = "--" + f.name.replace("_", "-")
-            kind = hints[f.name]
-            help_ = f"{f.metadata.get('help', '')} (default: {f.default})"
-            if kind is bool:
-                p.add_argument(flag, dest=f.name, action="store_true", help=help_)
-            else:
-                base = {int | None: int, float | None: float, str | None: str}.get(kind, kind)
-                p.add_argument(flag, dest=f.name, type=base, default=f.default, help=help_)
+        add_dataclass_arguments(sub.add_parser(name, help=cls.__doc__, description=cls.__doc__), cls)
     return parser
 
 
@@ -197,18 +189,23 @@ def export_minari(args: ExportArgs) -> Any:
     from learners.minari_export import export_dataset, export_rollouts, policy_actor
 
     if args.method is not None:
-        import evaluate
+        from policies import make_policy, policy_spec
 
-        if args.method not in evaluate.METHODS:
-            raise ValueError(f"unknown --method {args.method!r}; available: {sorted(evaluate.METHODS)}")
-        method = evaluate.METHODS[args.method]
-        solver = method.make(evaluate.Args(methods=(args.method,)), args.size)
+        spec = policy_spec(args.method)  # raises on an unknown name, listing the available ones
+        data = None
+        if spec.needs_data:
+            from learners.dataset import solved_training_set
+
+            if args.data is None:
+                raise ValueError(f"--method {args.method} is data-driven: give --data DIR, its training set")
+            data = solved_training_set(args.data, args.size)
+        policy = make_policy(args.method, data=data)
         n = args.n or 100
         ds = export_rollouts(
             args.dataset_id,
-            policy_actor(solver),
+            policy_actor(policy),
             range(args.seed_start, args.seed_start + n),
-            algorithm_name=f"{args.method}: {method.label} ({method.solver})",
+            algorithm_name=f"{args.method}: {spec.label or spec.description} ({spec.solver})",
             data_path=args.data_path,
             overwrite=args.overwrite,
         )
@@ -236,7 +233,7 @@ def export_minari(args: ExportArgs) -> Any:
 def main(argv: list[str] | None = None) -> int:
     ns = _parser().parse_args(argv)
     cls = SUBCOMMANDS[ns.command]
-    values = {f.name: getattr(ns, f.name) for f in dataclasses.fields(cls)}
+    values = dataclass_values(ns, cls)
     try:
         args = cls(**values)
         {"generate": generate, "fit": fit, "export-minari": export_minari}[ns.command](args)

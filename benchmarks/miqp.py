@@ -24,13 +24,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bookshelf_env import GeneratorConfig, sample_instance, verify  # noqa: E402
+from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, sample_instance, verify  # noqa: E402
+from policies.pipelines import StartedMIQP  # noqa: E402
 from solvers.miqp import MIQPSettings, MIQPSolver, solve_exact_miblp  # noqa: E402
 from solvers.mpcc import MPCCSolver  # noqa: E402
 from solvers.pinned_qp import PinnedQP  # noqa: E402
 from solvers.polish import ExactPolisher  # noqa: E402
-
-TEST_SEED_OFFSET = 1_000_000
 
 
 def _verdict(instance, placement) -> dict:
@@ -59,7 +58,7 @@ def run_instance(seed: int, args, mpcc, miqp_warm, miqp_cold, pinned, polisher, 
     for name, solver, on in (("miqp_warm", miqp_warm, True), ("miqp_cold", miqp_cold, do_cold)):
         if not on:
             continue
-        r = solver.solve(inst)
+        r = solver.solve(inst, "manual")
         solved[name] = r
         rec = {
             "found": r.found,
@@ -203,15 +202,18 @@ def main() -> None:
     ap.add_argument("--cold", type=int, default=5, help="also solve the first k instances without a start")
     ap.add_argument("--exact", type=int, default=5, help="exact MIBLP on the first k instances")
     ap.add_argument("--exact-time-limit", type=float, default=120.0)
-    ap.add_argument("--warm", default="mpcc", help="start of the main MIQP run: mpcc, before_scene or none")
+    ap.add_argument(
+        "--warm", default="mpcc", help="start of the main MIQP run: mpcc, guess (the before-scene) or none"
+    )
     ap.add_argument("--seeds", default="", help="comma-separated test seeds instead of --n / --seed")
     ap.add_argument("--out", default="runs/bench/miqp")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     mpcc, pinned, polisher = MPCCSolver(), PinnedQP(), ExactPolisher()
-    warm = MIQPSolver(MIQPSettings(time_limit=args.time_limit, warm_start=args.warm))
-    cold = MIQPSolver(MIQPSettings(time_limit=args.time_limit, warm_start="none"))
+    miqp = MIQPSolver(MIQPSettings(time_limit=args.time_limit))
+    warm = StartedMIQP(miqp, pinned, mpcc, start=args.warm)  # the composition the miqp_full policy uses
+    cold = StartedMIQP(miqp, pinned, start="none")
     rows = []
     started = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     with open(out / "rows.jsonl", "w") as fh:

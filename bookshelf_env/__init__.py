@@ -7,7 +7,13 @@ imports it for you.
 import gymnasium as gym
 
 from bookshelf_env.env import BookPlaceEnv, action_to_placement, placement_to_action
-from bookshelf_env.generator import GenerationError, GeneratorConfig, sample_instance
+from bookshelf_env.generator import (
+    TEST_SEED_OFFSET,
+    GenerationError,
+    GeneratorConfig,
+    sample_instance,
+    shelf_for,
+)
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.physics import PhysicsConfig
@@ -20,6 +26,7 @@ if ENV_ID not in gym.registry:
 
 __all__ = [
     "ENV_ID",
+    "TEST_SEED_OFFSET",
     "Book",
     "BookPlaceEnv",
     "GenerationError",
@@ -31,6 +38,7 @@ __all__ = [
     "Verdict",
     "Violation",
     "action_to_placement",
+    "shelf_for",
     "placement_to_action",
     "sample_instance",
     "verify",

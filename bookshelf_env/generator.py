@@ -24,6 +24,9 @@ from bookshelf_env.geometry import Book, Shelf, outside_distance, vertices, wrap
 from bookshelf_env.instance import Instance
 from bookshelf_env.physics import PhysicsConfig, ShelfWorld, settle
 
+# The seed split: training data uses seeds below this, test sets start here (evaluate.py, learners.dataset).
+TEST_SEED_OFFSET = 1_000_000
+
 
 class GenerationError(RuntimeError):
     """No acceptable instance within the attempt budget."""
@@ -125,6 +128,14 @@ def _settled(shelf: Shelf, sizes: np.ndarray, poses: np.ndarray, cfg: GeneratorC
     if outside_distance(vertices(sizes, final), shelf) > cfg.inside_tolerance:
         return None
     return final
+
+
+def shelf_for(n_books: int) -> Shelf:
+    """The default shelf of N stored books (176 × 110 px for N = 3): the one place it is derived.
+
+    Θ does not carry the shelf, so every policy, proposer and export that sees only Θ uses this.
+    """
+    return GeneratorConfig(n_books=n_books).resolved_shelf
 
 
 def try_sample(rng: np.random.Generator, cfg: GeneratorConfig) -> Instance | None:

@@ -1,12 +1,13 @@
-"""Plug your own warm-start proposer into SolverPolicy and evaluate.py: the whole recipe.
+"""Plug your own warm-start proposer into a policy and evaluate.py: the whole recipe.
 
-    python examples/plug_in_proposer.py --n-test 20 --out runs/plugin
+    python examples/plug_in_proposer.py --n-test 20 --out runs/plugin --jobs 2
 
 A proposer is any object with ``propose(theta, k) -> list`` of candidates, best first, that the
 solver accepts as initial guesses: for the MPCC an (N+1, 3) placement, a full solution vector x,
 or a guess name; for the pinned QP a binary vector. ``SolverPolicy`` tries them in order, stops at
-the first one ``verify`` accepts and counts the trials; ``evaluate.register_method`` puts the
-policy in the benchmark table.
+the first one ``verify`` accepts and counts the trials; ``policies.register_policy`` gives the
+policy a name, so ``make_policy("mpcc_gaps")`` and ``evaluate.py --methods mpcc_gaps`` build it.
+The factory is registered by its import path, which worker processes (``--jobs 2``) can resolve.
 
 This proposer needs no training. It rebuilds the instance from Θ, leaves the stored books where
 they are, and stands the in-hand book upright in the middle of each free stretch of floor, widest
@@ -22,10 +23,10 @@ import argparse
 import numpy as np
 
 import evaluate
-from bookshelf_env import Instance, Shelf
+from bookshelf_env import Instance, Shelf, shelf_for
 from bookshelf_env.geometry import vertices
+from policies import SolverPolicy, register_policy
 from solvers.mpcc import MPCCSolver
-from solvers.policy import SolverPolicy
 
 
 class GapProposer:
@@ -47,9 +48,22 @@ class GapProposer:
         return [np.vstack([inst.stored_poses, [x, height / 2, 0.0]]) for _, x in gaps[:k]]
 
 
-def make_policy(args: evaluate.Args, size: int) -> SolverPolicy:
-    """What evaluate.py calls once per worker: a fresh solver behind the proposer."""
-    return SolverPolicy(MPCCSolver(), proposer=GapProposer(), k=3)
+def gap_mpcc(*, n_books: int = 3, data=None, learner=None, k: int = 3) -> SolverPolicy:
+    """The policy factory (what ``make_policy`` calls, once per worker process)."""
+    shelf = shelf_for(n_books)  # Θ does not carry the shelf: derive it from N
+    return SolverPolicy(MPCCSolver(), proposer=GapProposer(shelf), k=k, shelf=shelf)
+
+
+def register() -> None:
+    """Name the policy; the factory goes by import path, so worker processes find it too."""
+    register_policy(
+        "mpcc_gaps",
+        "examples.plug_in_proposer:gap_mpcc",
+        description="MPCC from the in-hand book in each floor gap, top 3 (example)",
+        label="Gap-guess MPCC (example)",
+        solver="IPOPT",
+        overwrite=True,
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -58,13 +72,13 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--n-test", type=int, default=20)
     parser.add_argument("--out", default="runs/plugin")
+    parser.add_argument("--jobs", type=int, default=1)
     ns = parser.parse_args(argv)
-    evaluate.register_method(
-        "mpcc_gaps",
-        evaluate.Method("Gap-guess MPCC (example)", "in-hand book in each gap, top 3", "IPOPT", make_policy),
-        overwrite=True,
-    )
-    evaluate.main(["--methods", "constructive", "mpcc_gaps", "--n-test", str(ns.n_test), "--out", ns.out])
+    register()
+    evaluate.main(
+        ["--methods", "constructive", "mpcc_gaps", "--n-test", str(ns.n_test), "--out", ns.out,
+         "--jobs", str(ns.jobs)]
+    )  # fmt: skip
 
 
 if __name__ == "__main__":

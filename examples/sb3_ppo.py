@@ -24,6 +24,8 @@ import bookshelf_env  # noqa: F401  registers BookPlace-v0
 import evaluate
 from bookshelf_env import action_to_placement
 from bookshelf_env.instance import Instance
+from bookshelf_env.verify import objective
+from policies import SolverPolicy, register_policy
 from solvers.result import SolveResult
 
 
@@ -46,12 +48,15 @@ class SB3PlacementSolver:
     def __init__(self, model) -> None:
         self.model = model
 
-    def solve(self, instance: Instance) -> SolveResult:
+    def solve(self, instance: Instance, guess: object = None, trial: int = 1) -> SolveResult:
         start = time.perf_counter()
         action, _ = self.model.predict(instance.theta.astype(np.float32), deterministic=True)
         placement = action_to_placement(np.clip(action, -1, 1), instance.shelf, instance.n_books)
         elapsed = time.perf_counter() - start
-        return SolveResult(True, placement, None, "policy", 1, elapsed, elapsed)
+        return SolveResult(
+            True, placement, objective(instance, placement), "policy", trials=trial, wall_time=elapsed,
+            solver_time=elapsed,
+        )  # fmt: skip
 
 
 def train(args: Args):
@@ -87,18 +92,19 @@ def main(argv: list[str] | None = None) -> None:
     ns = parser.parse_args(argv)
     args = Args(ns.algo, ns.timesteps, ns.n_eval, ns.seed, ns.out)
     model = train(args)
-    evaluate.register_method(
-        "sb3",
-        evaluate.Method(
-            f"SB3 {args.algo.upper()}",
-            f"{args.timesteps} steps",
-            "stable-baselines3",
-            lambda eval_args, size: SB3PlacementSolver(model),
-        ),
+    name = f"sb3_{args.algo}"  # one id per algorithm, so runs into the same --out do not mix
+    # a closure over the trained model lives in this process only: evaluate with --jobs 1
+    register_policy(
+        name,
+        lambda *, n_books, data, learner: SolverPolicy(SB3PlacementSolver(model), guess=None),
+        description=f"SB3 {args.algo.upper()}, {args.timesteps} steps, deterministic action",
+        label=f"SB3 {args.algo.upper()}",
+        note=f"{args.timesteps} steps",
+        solver="stable-baselines3",
         overwrite=True,
     )
     evaluate.main(
-        ["--methods", "constructive", "sb3", "--n-test", str(args.n_eval), "--out", str(args.out / "eval")]
+        ["--methods", "constructive", name, "--n-test", str(args.n_eval), "--out", str(args.out / "eval")]
     )
 
 

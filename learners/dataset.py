@@ -16,7 +16,7 @@ temporary file and renamed (``os.replace``), so a run killed midway resumes with
 duplicated: shard k always covers the same seeds. Loading a directory written with other
 settings, or another format version, raises :class:`DatasetMismatchError`.
 
-Seeds: training data uses seeds from 0 upward; test sets start at ``TEST_SEED_OFFSET`` (evaluate.py)
+Seeds: training data uses seeds from 0 upward; test sets start at ``bookshelf_env.TEST_SEED_OFFSET``
 and a generated range may not cross it.
 """
 
@@ -33,9 +33,13 @@ from typing import Any, Literal
 
 import numpy as np
 
+from bookshelf_env.generator import TEST_SEED_OFFSET
+
 FORMAT_VERSION = 1
-TEST_SEED_OFFSET = 1_000_000  # = evaluate.TEST_SEED_OFFSET (tested); training seeds stay below
 LABELS = ("mpcc", "miqp")
+# each label source is a policy of the composition layer: the MPCC from the manual guess, or the
+# full MIQP started from that MPCC's solution (policies.pipelines.StartedMIQP)
+LABEL_POLICIES = {"mpcc": "mpcc_manual", "miqp": "miqp_full"}
 BACKENDS = ("process", "ray")
 
 
@@ -86,10 +90,11 @@ class GenerationConfig:
     def spec(self) -> dict[str, Any]:
         """The settings a stored dataset must share to be resumed or loaded."""
         from bookshelf_env import GeneratorConfig, Tolerances
-        from solvers.miqp import GridConfig, MIQPSettings
+        from solvers.miqp import MIQPSettings
         from solvers.model import ModelConfig
         from solvers.mpcc import MPCCSettings
         from solvers.pinned_qp import PinnedQPSettings
+        from solvers.relaxation import GridConfig
 
         spec: dict[str, Any] = {
             "format_version": FORMAT_VERSION,
@@ -101,7 +106,9 @@ class GenerationConfig:
             "model": _jsonable(asdict(ModelConfig())),
             "grid": _jsonable(asdict(GridConfig())),
             "mpcc": _jsonable(asdict(MPCCSettings())),
-            "pinned_qp": _jsonable(asdict(PinnedQPSettings())),
+            # "polish" was a PinnedQPSettings switch (always off for labels) before the polish became a
+            # pipeline step; it stays in the spec so datasets written before still load
+            "pinned_qp": _jsonable({**asdict(PinnedQPSettings()), "polish": False}),
             "verify": _jsonable(asdict(Tolerances())),  # the success column depends on these
         }
         if self.label == "miqp":
@@ -145,18 +152,19 @@ def plan(config: GenerationConfig, directory: str | Path) -> list[ShardJob]:
 _SOLVERS: dict[str, Any] = {}
 
 
-def _solvers(label: str, miqp_time_limit: float) -> dict[str, Any]:
-    if not _SOLVERS:
-        from solvers.mpcc import MPCCSolver
+def _solvers(label: str, miqp_time_limit: float, n_books: int) -> dict[str, Any]:
+    """The label policy (:data:`LABEL_POLICIES`) and the pinned QP that checks each label."""
+    if "pinned" not in _SOLVERS:
         from solvers.pinned_qp import PinnedQP
 
-        _SOLVERS["mpcc"] = MPCCSolver()
         _SOLVERS["pinned"] = PinnedQP()
-    if label == "miqp" and "miqp" not in _SOLVERS:
-        from solvers.miqp import MIQPSettings, MIQPSolver
+    key = (label, miqp_time_limit, n_books)
+    if key not in _SOLVERS:
+        from policies import make_policy
 
-        _SOLVERS["miqp"] = MIQPSolver(MIQPSettings(time_limit=miqp_time_limit))
-    return _SOLVERS
+        options = {"time_limit": miqp_time_limit} if label == "miqp" else {}
+        _SOLVERS[key] = make_policy(LABEL_POLICIES[label], n_books=n_books, **options)
+    return {"pinned": _SOLVERS["pinned"], "label": _SOLVERS[key]}
 
 
 def label_instance(
@@ -165,13 +173,13 @@ def label_instance(
     """Generate and label the instance of ``seed``: one dataset row."""
     from bookshelf_env import GeneratorConfig, sample_instance, verify
 
-    s = _solvers(label, miqp_time_limit)
+    s = _solvers(label, miqp_time_limit, n_books)
     instance = sample_instance(np.random.default_rng(seed), GeneratorConfig(n_books=n_books))
     pinned = s["pinned"]
     layout = pinned.binary_layout(instance)
     n_vars = layout.model.layout.n_vars
     start = time.perf_counter()
-    res = s["miqp"].solve(instance) if label == "miqp" else s["mpcc"].solve(instance, "manual")
+    res = s["label"].solve(instance)
     solve_time = time.perf_counter() - start
     x = res.x if res.x is not None else np.full(n_vars, np.nan)
     if label == "miqp" and res.binaries is not None:
@@ -442,3 +450,30 @@ def load(
         )
     columns = {c: np.concatenate(v) if v else np.empty(0) for c, v in parts.items()}
     return Dataset(columns, meta)
+
+
+def solved_training_set(directory: str | Path, size: int, n_books: int = 3, jobs: int = 1) -> Dataset:
+    """The first ``size`` verified-successful rows (by seed) of an MPCC-labelled dataset in ``directory``.
+
+    Data size counts solved training instances, as in the paper. Missing rows are labelled
+    (resumably) until ``size`` solved ones exist: each round re-estimates the solved rate from what
+    was labelled so far and asks for 15 % more rows than it predicts.
+    """
+    directory = Path(directory)
+    have, rows, rate, shard = 0, 0, 0.6, 50
+    for _ in range(10):
+        if (directory / "meta.json").exists():
+            shard = json.loads((directory / "meta.json").read_text())["spec"]["shard_size"]
+            data = load(directory, allow_partial=True)
+            have, rows = int(data["success"].sum()), len(data)
+            rate = max(0.05, float(data["success"].mean())) if rows else rate
+        if have >= size:
+            break
+        n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
+        print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
+        generate(GenerationConfig(n=n, n_books=n_books, jobs=jobs, shard_size=shard), directory)
+    train = load(directory, allow_partial=True).solved(size)
+    if len(train.theta) < size:
+        raise RuntimeError(f"{directory} yields only {len(train.theta)} solved rows, fewer than {size}")
+    train.meta["directory"] = str(directory)
+    return train

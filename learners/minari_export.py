@@ -71,7 +71,7 @@ def _check_id(dataset_id: str) -> Any:
 def policy_actor(policy: Any) -> Actor:
     """An actor from anything with ``solve(instance) -> SolveResult`` (a ``SolverPolicy``, an
     evaluate.py method's solver) or with an SB3-style ``predict(obs)``."""
-    from solvers.policy import result_action
+    from solvers.result import result_action
 
     if callable(getattr(policy, "solve", None)):
         return lambda obs, instance: result_action(policy.solve(instance), instance)

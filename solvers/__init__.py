@@ -1,14 +1,19 @@
-"""Solvers for the book placement MIBLP, each reformulation behind one interface.
+"""Solvers for the book placement MIBLP: leaves, each ``solve(instance, guess, trial) -> SolveResult``.
+
+No solver builds another; chaining them (a learner's candidates, a start, a polish, a fallback) is
+the composition layer's job (:mod:`policies`).
 
 - :mod:`solvers.model`: the MIBLP as data (layout, bounds, rows A–L, objective, exact checks);
+- :mod:`solvers.relaxation`: the piecewise-McCormick relaxation (grids, binary layout, chords);
+- :mod:`solvers.guesses`: zero, manual (before-scene), placement- and solution-based initial guesses;
+- :mod:`solvers.result`: :class:`SolveResult`, what every solver returns, and :class:`SolverError`;
 - :mod:`solvers.mpcc`: the MPCC reformulation in casadi / IPOPT;
-- :mod:`solvers.guesses`: zero, manual (before-scene) and placement-based initial guesses;
-- :mod:`solvers.result`: :class:`SolveResult`, what every solver returns;
-- :mod:`solvers.policy`: :class:`SolverPolicy`, a solver as an SB3-style policy;
 - :mod:`solvers.admm`: ADMM between a SCIP MIQP block and an IPOPT NLP block;
 - :mod:`solvers.bonmin`: the exact MIBLP given to casadi's bundled Bonmin (B-BB);
-- :mod:`solvers.miqp`, :mod:`solvers.pinned_qp`, :mod:`solvers.polish`: the piecewise-McCormick
-  MIQP (SCIP), its pinned convex QP (Algorithm 2) and the exact polish;
+- :mod:`solvers.miqp`: the whole MIQP in SCIP, and the exact MIBLP for global references;
+- :mod:`solvers.pinned_qp`: binaries → the convex QP of Algorithm 2, one backend per module;
+- :mod:`solvers.polish`: the exact NLP with the modes fixed (IPOPT), from an approximate point;
+- :mod:`solvers.readout`: a regressed solution vector read as a placement (no solving);
 - :mod:`solvers.constructive`: the rule-based baseline.
 """
 
@@ -28,8 +33,8 @@ _EXPORTS = {
     "Row": "solvers.model",
     "MPCCSettings": "solvers.mpcc",
     "MPCCSolver": "solvers.mpcc",
-    "SolverPolicy": "solvers.policy",
     "SolveResult": "solvers.result",
+    "SolverError": "solvers.result",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -47,8 +47,8 @@ import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
+from solvers.guesses import Guess, initial_guess_vector
 from solvers.model import FAMILIES, BookshelfModel, ModelConfig, Row, shelf_key
-from solvers.mpcc import Guess, initial_guess_vector
 from solvers.result import SolveResult
 
 MIQP_FAMILIES = ("A", "B", "D", "G")  # whole families in the mixed-integer block
@@ -438,7 +438,7 @@ class ADMMSolver:
         return SolveResult(
             found=found,
             placement=placement if found else None,
-            objective=float(model.objective(x2, theta)),
+            objective=float(model.objective(x2, theta)) if found else None,
             status=status,
             trials=max(it, 1),
             wall_time=wall,

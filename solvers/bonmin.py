@@ -23,8 +23,9 @@ import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
+from solvers.guesses import Guess, initial_guess_vector
 from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
-from solvers.mpcc import BuiltNLP, Guess, initial_guess_vector
+from solvers.mpcc import BuiltNLP
 from solvers.result import SolveResult
 
 ALGORITHMS = ("B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP")
@@ -148,7 +149,7 @@ class BonminSolver:
         return SolveResult(
             found=found,
             placement=placement if found else None,
-            objective=objective,
+            objective=objective if found else None,
             status=status,
             trials=trial,
             wall_time=wall,

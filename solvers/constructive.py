@@ -77,14 +77,31 @@ class ConstructiveSolver:
 
     name = "rule"
 
-    def solve(self, instance: Instance) -> SolveResult:
+    def solve(self, instance: Instance, guess: object = None, trial: int = 1) -> SolveResult:
+        """The constructive placement; ``guess`` is ignored (the rule needs none)."""
         start = time.perf_counter()
         placement = constructive_placement(instance)
         elapsed = time.perf_counter() - start
         if placement is None:
-            return SolveResult(False, None, None, "no upright arrangement fits", 1, elapsed, elapsed)
+            return SolveResult(
+                False,
+                None,
+                None,
+                "no upright arrangement fits",
+                trials=trial,
+                wall_time=elapsed,
+                solver_time=elapsed,
+            )
         status = "gap" if np.array_equal(placement[:-1], instance.stored_poses) else "all upright"
-        return SolveResult(True, placement, objective(instance, placement), status, 1, elapsed, elapsed)
+        return SolveResult(
+            True,
+            placement,
+            objective(instance, placement),
+            status,
+            trials=trial,
+            wall_time=elapsed,
+            solver_time=elapsed,
+        )
 
 
 class ConstructiveProposer:

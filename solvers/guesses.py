@@ -4,7 +4,9 @@
 - manual: the before-scene (the 4-book settled scene the generator knows). It is privileged
   information: the observation Θ does not carry it;
 - from a placement: any (N+1, 3) array of poses, e.g. a neighbour's solution or Θ's own poses;
-- from a solution vector: a stored x, checked and copied.
+- from a solution vector: a stored x, checked and copied;
+- :func:`initial_guess_vector` turns any of these (a name, a placement, an x, a SolveResult) into x0:
+  the one entry point the MPCC, ADMM and Bonmin share.
 
 From poses, every block of x is built exactly: p, R(θ), the vertices, modes by the §6 rule on
 sin θ, and for each pair an exact separating line of the two fixed rectangles (the separating
@@ -18,9 +20,12 @@ import numpy as np
 from bookshelf_env.geometry import vertices, wrap_angle
 from bookshelf_env.instance import Instance
 from solvers.model import CORNER_SIGNS, BookshelfModel
+from solvers.result import SolveResult
 
 LYING_SIN = 0.95  # |sin θ| ≥ this: lying (§3 thresholds, ε_θ = 0.05)
 UPRIGHT_SIN = 0.05  # |sin θ| ≤ this: upright
+GUESS_NAMES = ("zero", "manual", "theta")  # "theta": Θ's own stored poses, in-hand at the centre
+Guess = str | np.ndarray | SolveResult
 
 
 def stored_mode(theta: float) -> str:
@@ -135,3 +140,29 @@ def manual_guess(model: BookshelfModel, instance: Instance) -> np.ndarray:
 def guess_from_solution(model: BookshelfModel, x: np.ndarray) -> np.ndarray:
     """A copy of a stored solution vector, checked for shape and finiteness."""
     return model.check_x(x).copy()
+
+
+def initial_guess_vector(model: BookshelfModel, instance: Instance, guess: Guess) -> np.ndarray:
+    """x0 in ``model``'s layout for any guess the solvers accept (name, placement, x, SolveResult)."""
+    if isinstance(guess, SolveResult):
+        if guess.x is None:
+            raise ValueError("a SolveResult used as a guess must carry its solution vector x")
+        return guess_from_solution(model, guess.x)
+    if isinstance(guess, str):
+        if guess == "zero":
+            return zero_guess(model)
+        if guess == "manual":
+            return manual_guess(model, instance)
+        if guess == "theta":
+            placement = np.vstack([instance.stored_poses, [0.0, instance.in_hand.height / 2, 0.0]])
+            return guess_from_placement(model, instance.sizes, placement, in_hand="UP")
+        raise ValueError(f"unknown guess name {guess!r}; known: {GUESS_NAMES}")
+    arr = np.asarray(guess, dtype=float)
+    if arr.shape == (instance.n_books + 1, 3):
+        return guess_from_placement(model, instance.sizes, arr)
+    if arr.ndim == 1:
+        return guess_from_solution(model, arr)
+    raise ValueError(
+        f"a guess array must be an ({instance.n_books + 1}, 3) placement or an x of "
+        f"{model.layout.n_vars} entries, got shape {arr.shape}"
+    )

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.guesses import guess_from_placement, guess_from_solution, manual_guess, zero_guess
+from solvers.guesses import Guess, initial_guess_vector
 from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
 from solvers.result import SolveResult
 
@@ -38,8 +38,6 @@ WARM_START_IPOPT = {
     "ipopt.warm_start_slack_bound_push": 1e-9,
     "ipopt.warm_start_mult_bound_push": 1e-9,
 }
-GUESS_NAMES = ("zero", "manual", "theta")  # "theta": Θ's own stored poses, in-hand at the centre
-Guess = str | np.ndarray | SolveResult
 
 
 @dataclass(frozen=True)
@@ -209,7 +207,7 @@ class MPCCSolver:
         return SolveResult(
             found=found,
             placement=placement if found else None,
-            objective=objective,
+            objective=objective if found else None,
             status=str(stats.get("return_status", "unknown")),
             trials=trial,
             wall_time=time.perf_counter() - start,
@@ -226,29 +224,3 @@ class MPCCSolver:
                 "last_placement": placement,
             },
         )
-
-
-def initial_guess_vector(model: BookshelfModel, instance: Instance, guess: Guess) -> np.ndarray:
-    """x0 in ``model``'s layout for any guess the solvers accept (name, placement, x, SolveResult)."""
-    if isinstance(guess, SolveResult):
-        if guess.x is None:
-            raise ValueError("a SolveResult used as a guess must carry its solution vector x")
-        return guess_from_solution(model, guess.x)
-    if isinstance(guess, str):
-        if guess == "zero":
-            return zero_guess(model)
-        if guess == "manual":
-            return manual_guess(model, instance)
-        if guess == "theta":
-            placement = np.vstack([instance.stored_poses, [0.0, instance.in_hand.height / 2, 0.0]])
-            return guess_from_placement(model, instance.sizes, placement, in_hand="UP")
-        raise ValueError(f"unknown guess name {guess!r}; known: {GUESS_NAMES}")
-    arr = np.asarray(guess, dtype=float)
-    if arr.shape == (instance.n_books + 1, 3):
-        return guess_from_placement(model, instance.sizes, arr)
-    if arr.ndim == 1:
-        return guess_from_solution(model, arr)
-    raise ValueError(
-        f"a guess array must be an ({instance.n_books + 1}, 3) placement or an x of "
-        f"{model.layout.n_vars} entries, got shape {arr.shape}"
-    )

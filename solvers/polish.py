@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -76,6 +76,10 @@ class ExactPolisher:
             self._built[key] = (model, solver, lbg, ubg)
         return self._built[key]
 
+    def solve(self, instance: Instance, guess: np.ndarray, trial: int = 1) -> SolveResult:
+        """The solver protocol: ``guess`` is the model vector x to polish."""
+        return self.polish(instance, guess, trial=trial)
+
     def polish(self, instance: Instance, x: np.ndarray, trial: int = 1) -> SolveResult:
         """Polish the model vector ``x`` (z in x are the fixed modes)."""
         start = time.perf_counter()
@@ -107,33 +111,4 @@ class ExactPolisher:
             max_violation=worst,
             violations=violations,
             iterations=int(stats["iter_count"]) if "iter_count" in stats else None,
-        )
-
-
-class PolishedPinnedQP:
-    """The pinned QP followed by the exact polish, as one solver: the polished point is the answer.
-
-    A named improvement over the paper's raw QP point (which may overlap by a few px): the modes the
-    candidate fixes are kept, the exact rows are restored by IPOPT. ``found`` is the polish's claim;
-    the raw QP result rides along in ``extras["raw"]``; times add up both steps.
-    """
-
-    def __init__(self, pinned: Any = None) -> None:
-        from solvers.pinned_qp import PinnedQP, PinnedQPSettings
-
-        self.pinned = pinned or PinnedQP(PinnedQPSettings(polish=True))
-        if not self.pinned.settings.polish:
-            raise ValueError("PolishedPinnedQP needs a PinnedQP built with PinnedQPSettings(polish=True)")
-
-    def solve(self, instance: Instance, guess: np.ndarray, trial: int = 1) -> SolveResult:
-        raw = self.pinned.solve(instance, guess, trial=trial)
-        polished = raw.extras.get("polished")
-        if polished is None:
-            return raw
-        return replace(
-            polished,
-            trials=trial,
-            wall_time=raw.wall_time + polished.wall_time,
-            solver_time=raw.solver_time + polished.solver_time,
-            extras={**polished.extras, "raw": raw},
         )

@@ -8,10 +8,10 @@ import pytest
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import verify
+from policies import SolverPolicy
 from solvers.admm import MIQP_PARTS, ADMMSettings, ADMMSolver, miqp_rows, nlp_rows
 from solvers.bonmin import BonminSettings, BonminSolver
 from solvers.model import BookshelfModel
-from solvers.policy import SolverPolicy
 from tests.scenes import easy_instance as _easy
 
 

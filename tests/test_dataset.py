@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bookshelf_env import TEST_SEED_OFFSET
 from learners.dataset import (
     FORMAT_VERSION,
-    TEST_SEED_OFFSET,
     DatasetMismatchError,
     GenerationConfig,
     generate,
@@ -27,12 +27,6 @@ def tiny(**kw) -> GenerationConfig:
     base = dict(n=3, shard_size=2, jobs=1, progress=False)
     base.update(kw)
     return GenerationConfig(**base)
-
-
-def test_test_seed_offset_matches_evaluate():
-    import evaluate
-
-    assert TEST_SEED_OFFSET == evaluate.TEST_SEED_OFFSET
 
 
 def test_training_seeds_may_not_cross_into_test_seeds():

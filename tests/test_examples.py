@@ -10,8 +10,8 @@ def test_the_sb3_example_trains_saves_and_is_judged_by_verify(tmp_path):
     example.main(["--timesteps", "64", "--n-eval", "2", "--out", str(tmp_path)])
     assert (tmp_path / "ppo_bookplace.zip").exists()
     records = [json.loads(line) for line in (tmp_path / "eval" / "results.jsonl").read_text().splitlines()]
-    assert {r["method"] for r in records} == {"constructive", "sb3"}
-    assert all(r["solver_success"] for r in records if r["method"] == "sb3")
+    assert {r["method"] for r in records} == {"constructive", "sb3_ppo"}
+    assert all(r["solver_success"] for r in records if r["method"] == "sb3_ppo")
 
 
 def test_the_plug_in_recipe_runs_and_counts_trials(tmp_path):

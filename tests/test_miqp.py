@@ -4,11 +4,13 @@ import numpy as np
 import pytest
 
 from bookshelf_env import sample_instance, verify
-from solvers.miqp import (
+from solvers.miqp import MIQPSettings, MIQPSolver
+from solvers.model import FAMILIES, BookshelfModel
+from solvers.pinned_qp import PinnedQP
+from solvers.polish import ExactPolisher
+from solvers.relaxation import (
     BinaryLayout,
     GridConfig,
-    MIQPSettings,
-    MIQPSolver,
     bilinear_monomials,
     chord,
     corner_weights,
@@ -16,9 +18,6 @@ from solvers.miqp import (
     first_section,
     poly_rows,
 )
-from solvers.model import FAMILIES, BookshelfModel
-from solvers.pinned_qp import PinnedQP
-from solvers.polish import ExactPolisher
 
 
 def test_binary_count_is_130_for_three_books():
@@ -104,16 +103,19 @@ def test_corner_weights_reproduce_the_point():
 def test_settings_reject_bad_values():
     with pytest.raises(ValueError, match="time_limit"):
         MIQPSettings(time_limit=0)
-    with pytest.raises(ValueError, match="warm_start"):
-        MIQPSettings(warm_start="guess")
     with pytest.raises(ValueError, match="gap"):
         MIQPSettings(gap=1.5)
 
 
 def test_miqp_with_mpcc_start_is_self_consistent_with_the_pinned_qp():
     inst = sample_instance(np.random.default_rng(1))
-    res = MIQPSolver(MIQPSettings(time_limit=30)).solve(inst)
+    from policies.pipelines import StartedMIQP
+    from solvers.mpcc import MPCCSolver
+
+    started = StartedMIQP(MIQPSolver(MIQPSettings(time_limit=30)), PinnedQP(), MPCCSolver())
+    res = started.solve(inst, "manual")
     assert res.found and res.binaries.shape == (130,)
+    assert res.extras["start"] == "full"  # the pinned QP completed the MPCC's bits into a full start
     assert res.placement.shape == (4, 3)
     pinned = PinnedQP().solve(inst, res.binaries)
     assert pinned.found

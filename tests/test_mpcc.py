@@ -9,9 +9,9 @@ from bookshelf_env.env import action_to_placement
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import verify
+from policies import SolverPolicy
 from solvers.model import ModelConfig
 from solvers.mpcc import MPCCSettings, MPCCSolver
-from solvers.policy import SolverPolicy
 from solvers.result import SolveResult
 from tests.scenes import STORED_POSES
 from tests.scenes import easy_instance as _easy
@@ -155,7 +155,9 @@ def test_policy_tries_candidates_in_rank_order_and_stops_at_the_first_verified()
         def solve(self, instance, guess, trial=1):
             self.seen.append(guess)
             placement = {"bad": bad, "good": good}.get(guess)
-            return SolveResult(placement is not None, placement, 0.0, guess, trial, 0.001, 0.001)
+            return SolveResult(
+                placement is not None, placement, 0.0, guess, trials=trial, wall_time=0.001, solver_time=0.001
+            )
 
     class Ranked:
         def propose(self, theta, k):

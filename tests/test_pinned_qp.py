@@ -34,13 +34,15 @@ def test_own_mpcc_label_gives_a_feasible_qp_and_polish_restores_exactness(labell
     assert polished.objective == pytest.approx(mpcc.objective, abs=1.0)
 
 
-def test_optional_polish_is_reported_beside_the_raw_point(labelled):
+def test_the_polish_chain_answers_with_the_polished_point_and_keeps_the_raw_one(labelled):
+    from policies.pipelines import Chained
+
     inst, bits, _ = labelled[3]
-    res = PinnedQP(PinnedQPSettings(polish=True)).solve(inst, bits)
-    assert res.found and "polished" in res.extras
-    polished = res.extras["polished"]
-    assert polished.found and polished.max_violation < 1e-5
-    assert not np.allclose(polished.placement, res.placement)  # the raw QP point is kept as is
+    res = Chained(PinnedQP(), ExactPolisher()).solve(inst, bits)
+    raw = res.extras["first"]
+    assert raw.found and res.found and res.max_violation < 1e-5
+    assert not np.allclose(res.placement, raw.placement)  # the raw QP point rides along as it was
+    assert res.wall_time >= raw.wall_time
 
 
 def test_both_product_forms_and_backends_agree(labelled):

@@ -3,9 +3,12 @@
 ``SolverPolicy.solve(instance)`` tries its initial guesses in order (the proposer's top k, or the
 one fixed guess) and returns the first result whose placement ``verify`` accepts (or, with
 ``stop_on="solver"``, the first the solver calls found), with ``trials`` its 1-based index and
-the wall time of the whole call: proposal, solves and verifications. ``predict(obs)`` does the same from the
-observation Θ and returns the env's action. The manual guess needs the before-scene, which Θ
-does not carry: ``predict`` then needs the instance passed in (``instance=``).
+the wall time of the whole call: proposal, solves and the verifications that choose between
+candidates (the last candidate is returned whatever its verdict, so it is not verified here).
+``extras["any_claimed"]`` says whether any candidate's solver status was success (the paper's
+rule). ``predict(obs)`` does the same from the observation Θ and returns the env's action. A
+policy that reads the before-scene (``needs_before_scene``), which Θ does not carry, refuses an
+instance without one and a ``predict`` without ``instance=``.
 """
 
 from __future__ import annotations
@@ -19,19 +22,14 @@ import numpy as np
 
 from bookshelf_env.geometry import Shelf, n_books_from_theta
 from bookshelf_env.instance import Instance
-from solvers.result import SolveResult
+from learners.base import Proposer
+from solvers.result import SolveResult, result_action
 
 
 class Solver(Protocol):
-    """Anything that solves an instance from an initial guess."""
+    """Anything that solves an instance from an initial guess (a leaf of :mod:`solvers`)."""
 
     def solve(self, instance: Instance, guess: Any = ..., trial: int = 1) -> SolveResult: ...
-
-
-class Proposer(Protocol):
-    """Turns Θ into ranked candidates (guesses the solver accepts)."""
-
-    def propose(self, theta: np.ndarray, k: int) -> Sequence[Any]: ...
 
 
 class SolverPolicy:
@@ -71,9 +69,12 @@ class SolverPolicy:
         self.last_result: SolveResult | None = None
 
     @property
-    def needs_instance(self) -> bool:
-        """True when the guess reads privileged information (the before-scene)."""
-        return self.proposer is None and isinstance(self.guess, str) and self.guess == "manual"
+    def needs_before_scene(self) -> bool:
+        """True when the guess (or the solver) reads privileged information: the before-scene."""
+        manual = self.proposer is None and isinstance(self.guess, str) and self.guess == "manual"
+        return manual or bool(getattr(self.solver, "needs_before_scene", False))
+
+    needs_instance = needs_before_scene  # the name predict's callers used before
 
     def _candidates(self, instance: Instance) -> list[Any]:
         if self.proposer is None:
@@ -84,20 +85,34 @@ class SolverPolicy:
         """Try the candidates in order; the first accepted result (see ``stop_on``), else the last."""
         from bookshelf_env.verify import verify
 
+        if self.needs_before_scene and instance.before_placement is None:
+            raise ValueError(
+                "this policy reads the before-scene (the manual guess), and the instance has none "
+                "(an instance rebuilt from Θ alone): use a policy that needs Θ only, e.g. "
+                "make_policy('mpcc_constructive')"
+            )
         start = time.perf_counter()
         solver_time = 0.0
+        claimed = False  # the paper's rule: some candidate's solver status was success
         result: SolveResult | None = None
-        for trial, guess in enumerate(self._candidates(instance), start=1):
+        candidates = self._candidates(instance)
+        for trial, guess in enumerate(candidates, start=1):
             result = self.solver.solve(instance, guess, trial=trial)
             solver_time += result.solver_time
+            claimed = claimed or result.found
             if self.stop_on == "solver":
                 if result.found:
                     break
+            elif trial == len(candidates):
+                break  # the last candidate is returned whatever verify says: no need to ask it
             elif result.placement is not None and verify(instance, result.placement).success:
                 break
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
             result = SolveResult(False, None, None, "no candidates proposed", trials=0)
-        result = replace(result, wall_time=time.perf_counter() - start, solver_time=solver_time)
+        extras = {**result.extras, "any_claimed": claimed}
+        result = replace(
+            result, wall_time=time.perf_counter() - start, solver_time=solver_time, extras=extras
+        )
         self.last_result = result
         return result
 
@@ -128,11 +143,11 @@ class SolverPolicy:
         if not np.all(np.isfinite(rows)):
             raise ValueError("obs contains NaN or inf")
         if instance is None:
-            if self.needs_instance:
+            if self.needs_before_scene:
                 raise ValueError(
-                    "this SolverPolicy uses the manual guess, which reads the before-scene "
-                    "(privileged information not in the observation): call "
-                    "predict(obs, instance=info['instance']) or use guess='zero'/'theta'"
+                    "this SolverPolicy reads the before-scene (the manual guess: privileged "
+                    "information not in the observation): call predict(obs, instance=info['instance']) "
+                    "or use a policy that needs Θ only (e.g. make_policy('mpcc_constructive'))"
                 )
             instances = [Instance.from_theta(t, self.shelf) for t in rows]
         else:
@@ -146,17 +161,3 @@ class SolverPolicy:
         actions = [result_action(self.solve(inst), inst) for inst in instances]
         action = np.stack(actions) if batched else actions[0]
         return action, state
-
-
-def result_action(result: SolveResult, instance: Instance) -> np.ndarray:
-    """The env action for a solve result: its placement, else the solver's last iterate, else the
-    stored books where they are and the in-hand book upright at the shelf's centre."""
-    from bookshelf_env.env import placement_to_action  # the env imports heavier modules
-
-    placement = result.placement
-    if placement is None:
-        placement = result.extras.get("last_placement")
-    if placement is None:
-        in_hand = [0.0, instance.in_hand.height / 2, 0.0]
-        placement = np.vstack([instance.stored_poses, in_hand])
-    return np.clip(placement_to_action(placement, instance.shelf), -1.0, 1.0)

@@ -1,0 +1,249 @@
+"""The built-in policies: every pipeline (proposer → solver → repair/polish → fallback) in one place.
+
+Each factory has the registry's signature ``(*, n_books, data, learner, **options) -> SolverPolicy``
+and builds leaves of :mod:`solvers` and :mod:`learners`; the two composite solvers here chain
+leaves (a solver never builds another):
+
+- :class:`Chained`: a second solver started from the first one's solution vector (the pinned QP
+  then the exact IPOPT polish with the modes fixed);
+- :class:`StartedMIQP`: the full MIQP started from the MPCC's solution, mapped to binaries and
+  completed by the pinned QP into a full MIQP start (without a start SCIP found nothing in 60 s).
+
+The entries are registered at import in the paper's Table I order, with the paper's figures
+(:mod:`policies.paper`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from bookshelf_env.generator import shelf_for
+from bookshelf_env.instance import Instance
+from policies.paper import TABLE_I
+from policies.registry import register_policy
+from policies.solver_policy import SolverPolicy
+from solvers.result import SolveResult
+
+
+class Chained:
+    """``second`` started from ``first``'s solution vector x; the second's result is the answer.
+
+    When ``first`` finds nothing, its result is returned. ``found`` is the second's claim, the first
+    result rides along in ``extras["first"]``, times add up both steps.
+    """
+
+    def __init__(self, first: Any, second: Any) -> None:
+        self.first, self.second = first, second
+
+    def solve(self, instance: Instance, guess: Any, trial: int = 1) -> SolveResult:
+        raw = self.first.solve(instance, guess, trial=trial)
+        if not raw.found or raw.x is None:
+            return raw
+        out = self.second.solve(instance, raw.x, trial=trial)
+        return replace(
+            out,
+            wall_time=raw.wall_time + out.wall_time,
+            solver_time=raw.solver_time + out.solver_time,
+            extras={**out.extras, "first": raw},
+        )
+
+
+class StartedMIQP:
+    """The full MIQP (SCIP) from a start: MPCC from ``guess`` → binaries → pinned QP → full start.
+
+    ``start="mpcc"`` (default) solves the MPCC from the guess and maps its solution; ``"guess"``
+    maps the guess itself (e.g. the before-scene, ``guess="manual"``); ``"none"`` starts cold.
+    """
+
+    def __init__(self, miqp: Any, pinned: Any, mpcc: Any = None, start: str = "mpcc") -> None:
+        if start not in ("mpcc", "guess", "none"):
+            raise ValueError(f"StartedMIQP.start must be 'mpcc', 'guess' or 'none', got {start!r}")
+        if start == "mpcc" and mpcc is None:
+            raise ValueError("StartedMIQP with start='mpcc' needs an MPCC solver")
+        self.miqp, self.pinned, self.mpcc, self.start = miqp, pinned, mpcc, start
+
+    def solve(self, instance: Instance, guess: Any = "manual", trial: int = 1) -> SolveResult:
+        from solvers.guesses import initial_guess_vector
+
+        start: Any = None
+        if self.start != "none":
+            layout = self.pinned.binary_layout(instance)
+            if self.start == "mpcc":
+                x = self.mpcc.solve(instance, guess).x
+            else:
+                x = initial_guess_vector(layout.model, instance, guess)
+            if x is not None:
+                bits = layout.encode(x)
+                qp = self.pinned.solve(instance, bits)
+                start = qp if qp.found else bits
+        return self.miqp.solve(instance, start, trial=trial)
+
+
+# ---- factories ----
+def _mpcc() -> Any:
+    from solvers.mpcc import MPCCSolver
+
+    return MPCCSolver()
+
+
+def constructive(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    from solvers.constructive import ConstructiveSolver
+
+    return SolverPolicy(ConstructiveSolver(), guess=None, shelf=shelf_for(n_books))
+
+
+def mpcc_zero(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    return SolverPolicy(_mpcc(), guess="zero", shelf=shelf_for(n_books))
+
+
+def mpcc_manual(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    return SolverPolicy(_mpcc(), guess="manual", shelf=shelf_for(n_books))
+
+
+def mpcc_constructive(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    from solvers.constructive import ConstructiveProposer
+
+    shelf = shelf_for(n_books)
+    return SolverPolicy(_mpcc(), proposer=ConstructiveProposer(shelf), k=1, shelf=shelf)
+
+
+def admm(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    from solvers.admm import ADMMSolver
+
+    return SolverPolicy(ADMMSolver(), guess="manual", shelf=shelf_for(n_books))
+
+
+def bonmin(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    from solvers.bonmin import BonminSolver
+
+    return SolverPolicy(BonminSolver(), guess="manual", shelf=shelf_for(n_books))
+
+
+def miqp_full(
+    *, n_books: int, data: Any = None, learner: Any = None, time_limit: float = 60.0, start: str = "mpcc"
+) -> SolverPolicy:
+    from solvers.miqp import MIQPSettings, MIQPSolver
+    from solvers.pinned_qp import PinnedQP
+
+    solver = StartedMIQP(
+        MIQPSolver(MIQPSettings(time_limit=time_limit)),
+        PinnedQP(),
+        _mpcc() if start == "mpcc" else None,
+        start,
+    )
+    return SolverPolicy(solver, guess="manual", shelf=shelf_for(n_books))
+
+
+def knn_learner_x() -> Any:
+    from learners.knn import KNNConfig, KNNProposer
+
+    return KNNProposer(KNNConfig(target="x"))
+
+
+def knn_learner_binaries() -> Any:
+    from learners.knn import KNNConfig, KNNProposer
+
+    return KNNProposer(KNNConfig(target="binaries"))
+
+
+def coco_learner() -> Any:
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    return CoCoProposer(CoCoConfig(hidden=10_000))  # the paper's (CoCo code's) layer
+
+
+def coco_small_learner() -> Any:
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    return CoCoProposer(CoCoConfig(hidden=1000))
+
+
+def bc_learner() -> Any:
+    from learners.bc import BCConfig, BCProposer
+
+    return BCProposer(BCConfig(ensemble=3))
+
+
+def _pinned_qp() -> Any:
+    from solvers.pinned_qp import PinnedQP
+
+    return PinnedQP()
+
+
+def knn_mpcc(*, n_books: int, data: Any = None, learner: Any, k: int = 3) -> SolverPolicy:
+    return SolverPolicy(_mpcc(), proposer=learner, k=k, shelf=shelf_for(n_books))
+
+
+def miqp_from_learner(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
+    """A binary-vector learner's top k into the pinned QP (knn_miqp, coco_miqp)."""
+    return SolverPolicy(_pinned_qp(), proposer=learner, k=k, shelf=shelf_for(n_books))
+
+
+def knn_miqp_polish(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
+    from solvers.polish import ExactPolisher
+
+    return SolverPolicy(
+        Chained(_pinned_qp(), ExactPolisher()), proposer=learner, k=k, shelf=shelf_for(n_books)
+    )
+
+
+def bc_mpcc(*, n_books: int, data: Any = None, learner: Any, k: int = 3) -> SolverPolicy:
+    return SolverPolicy(_mpcc(), proposer=learner, k=k, shelf=shelf_for(n_books))
+
+
+def bc_direct(*, n_books: int, data: Any = None, learner: Any) -> SolverPolicy:
+    from solvers.readout import ReadoutSolver
+
+    return SolverPolicy(ReadoutSolver(), proposer=learner, k=1, shelf=shelf_for(n_books))
+
+
+_HERE = "policies.pipelines"
+
+
+def _entry(name: str, factory: str, description: str, **fields: Any) -> dict[str, Any]:
+    learner = fields.pop("learner", None)
+    return dict(
+        name=name,
+        factory=f"{_HERE}:{factory}",
+        description=description,
+        learner=None if learner is None else f"{_HERE}:{learner}",
+        needs_data=learner is not None,
+        **fields,
+    )
+
+
+_BUILTINS: list[dict[str, Any]] = [
+    _entry("constructive", "constructive",
+           "rule-based baseline: the in-hand book upright in the widest gap, else all upright",
+           solver="rule"),
+    _entry("mpcc_zero", "mpcc_zero", "MPCC (casadi + IPOPT) from the all-zero guess, the paper's",
+           solver="IPOPT"),
+    _entry("mpcc_manual", "mpcc_manual", "MPCC from the before-scene, the paper's manual guess",
+           solver="IPOPT", needs_before_scene=True),
+    _entry("mpcc_constructive", "mpcc_constructive", "MPCC from the constructive placement (ours; Θ only)",
+           solver="IPOPT"),
+    _entry("admm", "admm", "ADMM between a SCIP MIQP block and an IPOPT NLP block, manual guess",
+           solver="SCIP+IPOPT", needs_before_scene=True),
+    _entry("bonmin", "bonmin", "the exact MIBLP in casadi's Bonmin (B-BB), manual guess",
+           solver="Bonmin", needs_before_scene=True),
+    _entry("miqp_full", "miqp_full", "the piecewise-McCormick MIQP solved whole by SCIP (60 s, MPCC start)",
+           solver="SCIP", needs_before_scene=True),
+    _entry("knn_mpcc", "knn_mpcc", "KNN in scaled Θ, the neighbours' solutions as MPCC warm starts, top 3",
+           learner="knn_learner_x", solver="IPOPT"),
+    _entry("knn_miqp", "miqp_from_learner", "KNN, the neighbours' 130-bit vectors into the pinned QP, top 10",
+           learner="knn_learner_binaries", solver="pinned QP"),
+    _entry("knn_miqp_polish", "knn_miqp_polish", "knn_miqp, then an exact IPOPT polish, modes fixed (ours)",
+           learner="knn_learner_binaries", solver="PIQP+IPOPT"),
+    _entry("bc_mpcc", "bc_mpcc", "behaviour cloning (3-member ensemble) as MPCC warm starts, top 3 (ours)",
+           learner="bc_learner", solver="IPOPT", cache="bc"),
+    _entry("bc_direct", "bc_direct", "behaviour cloning's regressed poses as the placement, no solver (ours)",
+           learner="bc_learner", solver="none", cache="bc"),
+    _entry("coco_miqp", "miqp_from_learner", "CoCo classifier (the paper's 10 000 units), top 10, pinned QP",
+           learner="coco_learner", solver="pinned QP", cache="coco"),
+    _entry("coco_miqp_small", "miqp_from_learner", "CoCo with 1000 hidden units, top 10, pinned QP (ours)",
+           learner="coco_small_learner", solver="pinned QP", cache="coco_small"),
+]  # fmt: skip
+
+for _entry in _BUILTINS:
+    register_policy(**_entry, **TABLE_I.get(_entry["name"], {}))

@@ -1,0 +1,213 @@
+"""Policies by name: ``make_policy(name)``, ``available_policies()``, ``register_policy(name, factory)``.
+
+A policy is a :class:`~policies.solver_policy.SolverPolicy` (or anything with ``solve(instance)``
+and ``predict(obs)``) built by a factory, a callable
+``factory(*, n_books, data, learner, **options) -> policy``. A factory may be given as an import
+path string ``"package.module:function"``: it is resolved when the policy is made, so the
+registration can be carried to worker processes (``evaluate.py --jobs 2``) as plain data, where a
+callable registered in one process is unknown to the others.
+
+Every built-in entry (:mod:`policies.pipelines`) carries a one-line description, whether it needs
+training data or the before-scene, and the paper's Table I figures where the paper has them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PaperRow = tuple[
+    str, str, str, str, str
+]  # the paper's (success, avg time, max time, avg objective, avg trials)
+_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+_PATH = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A registry entry: how to build a policy, what it needs, and what the paper reported for it."""
+
+    name: str  # short lowercase id, e.g. "knn_mpcc"
+    factory: str | Callable[..., Any]  # "package.module:function" or a callable (see module docstring)
+    description: str = ""  # one line
+    needs_data: bool = False  # needs training data (``data=``) or a fitted ``learner=``
+    needs_before_scene: bool = False  # reads privileged information Θ does not carry
+    learner: str | Callable[[], Any] | None = None  # unfitted-learner factory of a data-driven policy
+    cache: str | None = None  # artifact tag: slow-to-fit learners are saved under <data dir>/learners/
+    label: str = ""  # the paper's method column (Table I)
+    note: str = ""  # the paper's note column
+    solver: str = ""  # the backend(s) doing the work here
+    paper: Mapping[int, PaperRow] = field(default_factory=dict)  # data size -> the paper's row
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.match(self.name):
+            raise ValueError(f"policy names are short lowercase ids like 'knn_mpcc', got {self.name!r}")
+        for attr in ("factory", "learner"):
+            value = getattr(self, attr)
+            if value is None and attr == "learner":
+                continue
+            if isinstance(value, str):
+                if not _PATH.match(value):
+                    raise ValueError(
+                        f"PolicySpec.{attr} of {self.name!r} must be a callable or an import path "
+                        f"'package.module:function', got {value!r}"
+                    )
+            elif not callable(value):
+                raise ValueError(f"PolicySpec.{attr} of {self.name!r} must be callable, got {value!r}")
+        if self.needs_data and self.learner is None:
+            raise ValueError(f"policy {self.name!r} needs data, so it needs a learner factory")
+
+    @property
+    def portable(self) -> bool:
+        """True when the entry can be carried to another process (import paths, or importable callables)."""
+        return all(_importable(v) for v in (self.factory, self.learner) if v is not None)
+
+
+_REGISTRY: dict[str, PolicySpec] = {}
+
+
+def resolve(target: str | Callable[..., Any]) -> Callable[..., Any]:
+    """The callable behind an import path ``"package.module:attribute"`` (or the callable itself)."""
+    if callable(target):
+        return target
+    module_name, _, attr = target.partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError) as e:
+        raise ValueError(f"cannot import {target!r}: {e}") from e
+    if not callable(obj):
+        raise ValueError(f"{target!r} is not callable")
+    return obj
+
+
+def _importable(target: str | Callable[..., Any]) -> bool:
+    if isinstance(target, str):
+        return True
+    module, qualname = getattr(target, "__module__", None), getattr(target, "__qualname__", "")
+    return bool(module) and module != "__main__" and "<" not in qualname
+
+
+def register_policy(
+    name: str,
+    factory: str | Callable[..., Any],
+    *,
+    overwrite: bool = False,
+    **spec: Any,
+) -> PolicySpec:
+    """Add a policy under ``name``; ``spec`` takes the other :class:`PolicySpec` fields.
+
+    Give ``factory`` (and ``learner``) as import paths ``"package.module:function"`` for the entry
+    to work in worker processes (``evaluate.py --jobs 2``).
+    """
+    entry = PolicySpec(name, factory, **spec)
+    if name in _REGISTRY and not overwrite and _REGISTRY[name] != entry:
+        raise ValueError(f"policy {name!r} is already registered (pass overwrite=True to replace it)")
+    _REGISTRY[name] = entry
+    return entry
+
+
+def add_spec(entry: PolicySpec) -> None:
+    """Register a whole :class:`PolicySpec` as it is (how worker processes learn an entry)."""
+    _REGISTRY[entry.name] = entry
+
+
+def _load_builtins() -> None:
+    import policies.pipelines  # noqa: F401  (registers the built-in entries at import)
+
+
+def policy_spec(name: str) -> PolicySpec:
+    """The registry entry of ``name``; raises ValueError naming the available ones."""
+    _load_builtins()
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown policy {name!r}; available: {', '.join(available_policies())}")
+    return _REGISTRY[name]
+
+
+def available_policies() -> list[str]:
+    """Every registered name, built-ins first in the paper's Table I order, then user entries."""
+    _load_builtins()
+    return list(_REGISTRY)
+
+
+def describe_policies() -> str:
+    """A markdown table: name, description, and what each policy needs."""
+    lines = ["| policy | what | needs |", "|---|---|---|"]
+    for name in available_policies():
+        spec = _REGISTRY[name]
+        needs = "training data" if spec.needs_data else "the before-scene" if spec.needs_before_scene else "Θ"
+        lines.append(f"| `{name}` | {spec.description} | {needs} |")
+    return "\n".join(lines)
+
+
+def make_learner(name: str) -> Any:
+    """A fresh, unfitted learner of the data-driven policy ``name``."""
+    spec = policy_spec(name)
+    if spec.learner is None:
+        raise ValueError(f"policy {name!r} uses no learner")
+    return resolve(spec.learner)()
+
+
+def fitted_learner(name: str, data: Any, path: str | Path | None = None, n_books: int = 3) -> Any:
+    """The learner of ``name`` fitted on ``data``; with ``path``, loaded from there or fitted and saved there.
+
+    A learner that trains with checkpoints (``fit_to``, CoCo) resumes an interrupted fit at ``path``.
+    """
+    learner = make_learner(name)
+    if path is None:
+        return learner.fit(data)
+    path = Path(path)
+    if (path / "meta.json").exists():
+        return type(learner).load(path, n_books=n_books)
+    if data is None:
+        raise ValueError(f"no learner artifact in {path} and no training data to fit one")
+    if hasattr(learner, "fit_to"):
+        return learner.fit_to(path, data, True)
+    learner.fit(data)
+    learner.save(path)
+    return learner
+
+
+def make_policy(
+    name: str,
+    *,
+    n_books: int = 3,
+    data: Any = None,
+    learner: Any = None,
+    **options: Any,
+) -> Any:
+    """The policy registered as ``name`` for shelves of N = ``n_books`` stored books.
+
+    Args:
+        name: a name from :func:`available_policies`.
+        n_books: N; the shelf (which Θ does not carry) is derived from it.
+        data: training data of a data-driven policy (``learners.dataset.Dataset``,
+            ``learners.base.ArrayData``, or anything with ``theta`` and ``x``/``binaries``).
+        learner: an already fitted learner instead of ``data`` (e.g. ``KNNProposer.load(path)``).
+        options: passed to the factory (e.g. ``k=5``).
+
+    Raises:
+        ValueError: an unknown name, a data-driven policy without data or learner, bad options.
+    """
+    spec = policy_spec(name)
+    if not isinstance(n_books, int) or n_books < 1:
+        raise ValueError(f"n_books must be an int >= 1, got {n_books!r}")
+    if spec.needs_data and data is None and learner is None:
+        raise ValueError(
+            f"policy {name!r} is data-driven: pass data= (solved training instances, e.g. "
+            "learners.dataset.load(DIR).solved(1000)) or learner= (a fitted learner)"
+        )
+    if spec.needs_data and learner is None:
+        learner = fitted_learner(name, data)
+    factory = resolve(spec.factory)
+    try:
+        inspect.signature(factory).bind(n_books=n_books, data=data, learner=learner, **options)
+    except TypeError as e:
+        raise ValueError(f"policy {name!r} does not take the options {sorted(options)}: {e}") from e
+    return factory(n_books=n_books, data=data, learner=learner, **options)
