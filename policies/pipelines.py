@@ -9,8 +9,8 @@ leaves (a solver never builds another):
 - :class:`StartedMIQP`: the full MIQP started from the MPCC's solution, mapped to binaries and
   completed by the pinned QP into a full MIQP start (without a start SCIP found nothing in 60 s).
 
-The entries are registered at import in the paper's Table I order, with the paper's figures
-(:mod:`policies.paper`).
+:data:`BUILTINS` lists the entries in the paper's Table I order, with the paper's figures
+(:mod:`policies.paper`); :mod:`policies.registry` reads it (this module imports no registry).
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ from typing import Any
 from bookshelf_env.generator import shelf_for
 from bookshelf_env.instance import Instance
 from policies.paper import TABLE_I
-from policies.registry import register_policy
 from policies.solver_policy import SolverPolicy
 from solvers.result import SolveResult
 
@@ -213,7 +212,8 @@ def _entry(name: str, factory: str, description: str, **fields: Any) -> dict[str
     )
 
 
-_BUILTINS: list[dict[str, Any]] = [
+# the registry reads these (with the paper's figures) the first time it is asked for a name
+BUILTINS: list[dict[str, Any]] = [
     _entry("constructive", "constructive",
            "rule-based baseline: the in-hand book upright in the widest gap, else all upright",
            solver="rule"),
@@ -245,5 +245,4 @@ _BUILTINS: list[dict[str, Any]] = [
            learner="coco_small_learner", solver="pinned QP", cache="coco_small"),
 ]  # fmt: skip
 
-for _entry in _BUILTINS:
-    register_policy(**_entry, **TABLE_I.get(_entry["name"], {}))
+BUILTINS = [{**entry, **TABLE_I.get(entry["name"], {})} for entry in BUILTINS]

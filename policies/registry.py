@@ -106,6 +106,7 @@ def register_policy(
     Give ``factory`` (and ``learner``) as import paths ``"package.module:function"`` for the entry
     to work in worker processes (``evaluate.py --jobs 2``).
     """
+    _load_builtins()
     entry = PolicySpec(name, factory, **spec)
     if name in _REGISTRY and not overwrite and _REGISTRY[name] != entry:
         raise ValueError(f"policy {name!r} is already registered (pass overwrite=True to replace it)")
@@ -115,11 +116,25 @@ def register_policy(
 
 def add_spec(entry: PolicySpec) -> None:
     """Register a whole :class:`PolicySpec` as it is (how worker processes learn an entry)."""
+    _load_builtins()
     _REGISTRY[entry.name] = entry
 
 
+_BUILTINS_LOADED: list[bool] = []
+
+
 def _load_builtins() -> None:
-    import policies.pipelines  # noqa: F401  (registers the built-in entries at import)
+    """Put the built-in entries first in the registry, once."""
+    if _BUILTINS_LOADED:
+        return
+    from policies.pipelines import BUILTINS
+
+    user = dict(_REGISTRY)
+    _REGISTRY.clear()
+    for entry in BUILTINS:
+        _REGISTRY[entry["name"]] = PolicySpec(**entry)
+    _REGISTRY.update(user)
+    _BUILTINS_LOADED.append(True)
 
 
 def policy_spec(name: str) -> PolicySpec:

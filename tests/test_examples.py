@@ -17,7 +17,7 @@ def test_the_sb3_example_trains_saves_and_is_judged_by_verify(tmp_path):
 def test_the_plug_in_recipe_runs_and_counts_trials(tmp_path):
     import examples.plug_in_proposer as example
 
-    example.main(["--n-test", "2", "--out", str(tmp_path)])
+    example.main(["--n-test", "2", "--out", str(tmp_path), "--jobs", "2"])
     records = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
     gaps = [r for r in records if r["method"] == "mpcc_gaps"]
     assert len(gaps) == 2

@@ -1,0 +1,190 @@
+"""The composition layer: policies by name, by import path in worker processes, and their refusals."""
+
+import json
+
+import numpy as np
+import pytest
+
+import evaluate
+from bookshelf_env import TEST_SEED_OFFSET, Instance, sample_instance, verify
+from policies import (
+    SolverPolicy,
+    available_policies,
+    describe_policies,
+    make_policy,
+    policy_spec,
+    register_policy,
+)
+from solvers.result import SolveResult
+
+FAST_NO_DATA = ["constructive", "mpcc_zero", "mpcc_manual", "mpcc_constructive"]
+SLOW_NO_DATA = ["admm", "bonmin", "miqp_full"]
+
+
+def _records(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def _same_as_evaluate(name, tmp_path, n=5):
+    """make_policy(name) on n seeded test instances gives the records evaluate.py writes."""
+    evaluate.main(["--methods", name, "--n-test", str(n), "--out", str(tmp_path), "--pictures", "0"])
+    by_seed = {r["seed"]: r for r in _records(tmp_path / "results.jsonl")}
+    policy = make_policy(name)
+    for i in range(n):
+        seed = TEST_SEED_OFFSET + i
+        inst = sample_instance(np.random.default_rng(seed))
+        result = policy.solve(inst)
+        rec = by_seed[seed]
+        ok = result.placement is not None and verify(inst, result.placement).success
+        assert ok == rec["verified_success"], (name, seed)
+        assert result.found == rec["solver_success"], (name, seed)
+        if result.placement is None:
+            assert rec["placement"] is None
+        else:
+            np.testing.assert_allclose(result.placement, rec["placement"], atol=1e-6)
+
+
+def test_every_builtin_is_listed_with_what_it_needs():
+    names = available_policies()
+    assert set(FAST_NO_DATA + SLOW_NO_DATA) <= set(names)
+    assert {"knn_mpcc", "knn_miqp", "coco_miqp", "bc_mpcc"} <= set(names)
+    table = describe_policies()
+    for name in names:
+        spec = policy_spec(name)
+        assert spec.description and f"`{name}`" in table
+    assert policy_spec("knn_mpcc").needs_data and not policy_spec("mpcc_constructive").needs_data
+    assert policy_spec("mpcc_manual").needs_before_scene and not policy_spec("mpcc_zero").needs_before_scene
+    assert policy_spec("knn_mpcc").paper[1000][0] == "99.40%"  # the paper's Table I sits by the entry
+
+
+@pytest.mark.parametrize("name", FAST_NO_DATA)
+def test_a_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
+    _same_as_evaluate(name, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SLOW_NO_DATA)
+def test_a_slow_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
+    _same_as_evaluate(name, tmp_path)
+
+
+def test_unknown_names_and_missing_data_are_refused_clearly():
+    with pytest.raises(ValueError, match="available"):
+        make_policy("nope")
+    with pytest.raises(ValueError, match="data-driven"):
+        make_policy("knn_mpcc")
+    with pytest.raises(ValueError, match="options"):
+        make_policy("mpcc_zero", k=3)
+    with pytest.raises(ValueError, match="import path"):
+        register_policy("bad_path", "not a path")
+    with pytest.raises(ValueError, match="lowercase"):
+        register_policy("Bad-Name", "policies.pipelines:constructive")
+
+
+def test_a_data_driven_policy_is_built_from_data_or_a_fitted_learner():
+    from learners.base import ArrayData
+    from learners.knn import KNNConfig, KNNProposer
+    from solvers.mpcc import MPCCSolver
+
+    insts = [sample_instance(np.random.default_rng(s)) for s in range(3)]
+    solved = [MPCCSolver().solve(i, "manual") for i in insts]
+    data = ArrayData(np.array([i.theta for i in insts]), x=np.array([r.x for r in solved]))
+    target = sample_instance(np.random.default_rng(TEST_SEED_OFFSET))
+    from_data = make_policy("knn_mpcc", data=data, k=2)
+    from_learner = make_policy("knn_mpcc", learner=KNNProposer(KNNConfig(target="x")).fit(data), k=2)
+    a, b = from_data.solve(target), from_learner.solve(target)
+    assert 1 <= a.trials <= 2 and a.trials == b.trials and a.found == b.found
+    if a.placement is not None:
+        np.testing.assert_allclose(a.placement, b.placement)
+
+
+def test_a_before_scene_policy_refuses_an_observation_only_call():
+    policy = make_policy("mpcc_manual")
+    assert policy.needs_before_scene
+    inst = sample_instance(np.random.default_rng(TEST_SEED_OFFSET))
+    with pytest.raises(ValueError, match="before-scene"):
+        policy.solve(Instance.from_theta(inst.theta, inst.shelf))
+    with pytest.raises(ValueError, match="before-scene"):
+        policy.predict(inst.theta)
+    assert not make_policy("mpcc_constructive").needs_before_scene
+
+
+def test_a_policy_registered_by_import_path_runs_in_worker_processes(tmp_path):
+    register_policy(
+        "gaps_by_path",
+        "examples.plug_in_proposer:gap_mpcc",
+        description="test entry",
+        solver="IPOPT",
+        overwrite=True,
+    )
+    evaluate.main(["--methods", "gaps_by_path", "--n-test", "4", "--jobs", "2", "--out", str(tmp_path),
+                   "--pictures", "0"])  # fmt: skip
+    records = _records(tmp_path / "results.jsonl")
+    assert len(records) == 4 and {r["method"] for r in records} == {"gaps_by_path"}
+    for rec in records:
+        inst = Instance.from_dict(rec["instance"])
+        if rec["placement"] is not None:
+            assert rec["verified_success"] == verify(inst, np.array(rec["placement"])).success
+
+
+def test_a_closure_registration_is_refused_for_worker_processes(tmp_path):
+    register_policy(
+        "closure_policy",
+        lambda *, n_books, data, learner: make_policy("constructive", n_books=n_books),
+        overwrite=True,
+    )
+    assert not policy_spec("closure_policy").portable
+    with pytest.raises(ValueError, match="import path"):
+        evaluate.run(evaluate.Args(methods=("closure_policy",), n_test=1, jobs=2, out=tmp_path))
+    evaluate.main(["--methods", "closure_policy", "--n-test", "1", "--out", str(tmp_path), "--pictures", "0"])
+    assert _records(tmp_path / "results.jsonl")[0]["verified_success"]
+
+
+def test_policies_are_made_for_other_shelf_sizes():
+    for n in (2, 5):
+        policy = make_policy("mpcc_constructive", n_books=n)
+        inst = sample_instance(np.random.default_rng(TEST_SEED_OFFSET + 7), _config(n))
+        assert policy.shelf == inst.shelf
+        action, _ = policy.predict(inst.theta.astype(np.float32))
+        assert action.shape == ((n + 1) * 3,)
+
+
+def _config(n):
+    from bookshelf_env import GeneratorConfig
+
+    return GeneratorConfig(n_books=n)
+
+
+def test_solve_result_fields_after_status_are_keyword_only():
+    with pytest.raises(TypeError):
+        SolveResult(True, None, None, "ok", 1)
+    assert SolveResult(True, None, None, "ok", trials=2).trials == 2
+
+
+def test_backend_failures_are_the_projects_own_error():
+    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
+    from solvers.result import SolverError
+
+    inst = sample_instance(np.random.default_rng(3))
+    qp = PinnedQP(PinnedQPSettings(backend_options={"no_such_setting": 1}))
+    bits = np.zeros(qp.binary_layout(inst).n_bits, dtype=int)
+    for b in range(inst.n_books + 1):  # one valid mode per book: upright
+        lay = qp.binary_layout(inst).model.layout
+        bits[lay.z(b, "UP") - lay.z_start] = 1
+    with pytest.raises(SolverError, match="PIQP"):
+        qp.solve(inst, bits)
+
+
+def test_solver_policy_counts_candidates_and_the_papers_claim():
+    class Scripted:
+        def solve(self, instance, guess, trial=1):
+            return SolveResult(guess == "claims", None, None, guess, trials=trial)
+
+    class Three:
+        def propose(self, theta, k):
+            return ["claims", "nothing", "nothing"][:k]
+
+    inst = sample_instance(np.random.default_rng(0))
+    result = SolverPolicy(Scripted(), proposer=Three(), k=3).solve(inst)
+    assert result.trials == 3 and not result.found  # the last candidate is returned
+    assert result.extras["any_claimed"]  # but the first one's solver claimed success
