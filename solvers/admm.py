@@ -48,7 +48,7 @@ import numpy as np
 
 from bookshelf_env.instance import Instance
 from solvers.guesses import Guess, initial_guess_vector
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, Row, shelf_key
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, Row, shelf_key, worst_violation
 from solvers.result import SolveResult
 
 MIQP_FAMILIES = ("A", "B", "D", "G")  # whole families in the mixed-integer block
@@ -418,7 +418,7 @@ class ADMMSolver:
             w = w + x1 - x2
             if nlp_ok and residual <= s.tol:
                 exact = model.max_violation(x2, theta)
-                exact_worst = max(v for k, v in exact.items() if k in FAMILIES)
+                exact_worst = worst_violation(exact)
                 if s.exact_tol is None or exact_worst <= s.exact_tol:
                     status, found = "converged", True
                     break
@@ -433,7 +433,7 @@ class ADMMSolver:
         wall = time.perf_counter() - start
         placement = model.placement(x2)
         violations = model.max_violation(x2, theta)
-        worst = max(v for k, v in violations.items() if k in FAMILIES)
+        worst = worst_violation(violations)
         busy = miqp_time + nlp_time
         return SolveResult(
             found=found,

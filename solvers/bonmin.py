@@ -24,7 +24,7 @@ import numpy as np
 
 from bookshelf_env.instance import Instance
 from solvers.guesses import Guess, initial_guess_vector
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key, worst_violation
 from solvers.mpcc import BuiltNLP
 from solvers.result import SolveResult
 
@@ -137,7 +137,7 @@ class BonminSolver:
         if finite:
             x = np.clip(x, built.lbx, built.ubx)
             violations = model.max_violation(x, theta)
-            worst = max(v for k, v in violations.items() if k in FAMILIES)
+            worst = worst_violation(violations)
             placement, binaries, objective = (
                 model.placement(x),
                 model.binaries(x),

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, worst_violation
 from solvers.relaxation import (
     BinaryLayout,
     GridConfig,
@@ -374,7 +374,7 @@ def _scip_result(
         solver_time=solver_time,
         binaries=binaries,
         x=x,
-        max_violation=max(v for k, v in violations.items() if k in FAMILIES),
+        max_violation=worst_violation(violations),
         violations=violations,
         extras=extras,
     )

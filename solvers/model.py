@@ -40,6 +40,11 @@ CORNER_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
 INF = float("inf")
 
 
+def worst_violation(violations: dict[str, float]) -> float | None:
+    """The largest violation over the families A–L (other keys, e.g. "integrality", are ignored)."""
+    return max((v for k, v in violations.items() if k in FAMILIES), default=None)
+
+
 class Row(NamedTuple):
     """One constraint row ``lb ≤ expr ≤ ub`` of a family.
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from bookshelf_env.instance import Instance
 from solvers.guesses import Guess, initial_guess_vector
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key, worst_violation
 from solvers.result import SolveResult
 
 WARM_START_IPOPT = {
@@ -199,7 +199,7 @@ class MPCCSolver:
         found = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
         if np.all(np.isfinite(x)):
             violations = model.max_violation(x, theta)
-            worst = max(v for k, v in violations.items() if k in FAMILIES)
+            worst = worst_violation(violations)
             placement, binaries = model.placement(x), model.binaries(x)
             objective = float(model.objective(x, theta))
         else:

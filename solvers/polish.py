@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key, worst_violation
 from solvers.result import SolveResult
 
 
@@ -97,7 +97,7 @@ class ExactPolisher:
         xs = np.asarray(out["x"], dtype=float).ravel()
         found = bool(stats.get("success", False)) and bool(np.all(np.isfinite(xs)))
         violations = model.max_violation(xs, instance.theta) if np.all(np.isfinite(xs)) else {}
-        worst = max((v for k, v in violations.items() if k in FAMILIES), default=None)
+        worst = worst_violation(violations)
         return SolveResult(
             found=found,
             placement=model.placement(xs) if found else None,

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
+from solvers.model import BookshelfModel, ModelConfig, shelf_key, worst_violation
 from solvers.pinned_qp.structure import QPData, QPStructure
 from solvers.relaxation import BinaryLayout, GridConfig
 from solvers.result import SolveResult
@@ -244,7 +244,7 @@ class PinnedQP:
             objective = float(st.model.objective(x, instance.theta))
             if self.settings.exact_violations:
                 violations = st.model.max_violation(x, instance.theta)
-                worst = max(v for k, v in violations.items() if k in FAMILIES)
+                worst = worst_violation(violations)
         extras: dict[str, Any] = {"qp_residual": float(residual), "last_placement": placement, "u": u}
         if u is not None and np.all(np.isfinite(u)):
             extras["relaxation"] = self.relaxation_point(st, d, u)
