@@ -102,3 +102,22 @@ def test_bad_inputs_raise(labelled):
         PinnedQP().solve(inst, bits * 2)
     with pytest.raises(ValueError, match="backend"):
         PinnedQPSettings(backend="gurobi")
+
+
+def test_freeing_the_vertex_cells_makes_foreign_candidates_feasible_more_often(labelled):
+    """The bits a neighbour gets wrong most are the v cells; unpinned, their boxes are the whole range."""
+    full, free = PinnedQP(), PinnedQP(PinnedQPSettings(pinned=("modes", "theta", "a")))
+    pairs = [(labelled[i][0], labelled[(i + 1) % len(labelled)][1]) for i in range(len(labelled))]
+    n_full = sum(full.solve(inst, bits).found for inst, bits in pairs)
+    n_free = sum(free.solve(inst, bits).found for inst, bits in pairs)
+    assert n_free > n_full
+    inst, bits, _ = labelled[0]  # on its own label, freeing cells keeps it feasible and no worse
+    own, relaxed = full.solve(inst, bits), free.solve(inst, bits)
+    assert own.found and relaxed.found and relaxed.objective <= own.objective + 1e-3
+
+
+def test_pinning_must_keep_the_modes():
+    with pytest.raises(ValueError, match="pinned"):
+        PinnedQPSettings(pinned=("theta", "a"))
+    with pytest.raises(ValueError, match="pinned"):
+        PinnedQPSettings(pinned=("modes", "cells"))

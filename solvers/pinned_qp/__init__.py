@@ -6,7 +6,7 @@
 paper's), :mod:`~solvers.pinned_qp.qpsolvers_backend` (cross-checks).
 """
 
-from solvers.pinned_qp.solver import PERSISTENT_BACKENDS, PinnedQP, PinnedQPSettings
+from solvers.pinned_qp.solver import PERSISTENT_BACKENDS, PIN_GROUPS, PinnedQP, PinnedQPSettings
 from solvers.pinned_qp.structure import QPData, QPStructure
 
-__all__ = ["PERSISTENT_BACKENDS", "PinnedQP", "PinnedQPSettings", "QPData", "QPStructure"]
+__all__ = ["PERSISTENT_BACKENDS", "PIN_GROUPS", "PinnedQP", "PinnedQPSettings", "QPData", "QPStructure"]

@@ -43,6 +43,7 @@ from solvers.relaxation import BinaryLayout, GridConfig
 from solvers.result import SolveResult
 
 PERSISTENT_BACKENDS = ("piqp", "osqp")
+PIN_GROUPS = ("modes", "theta", "a", "v")  # the bit groups of the 130-vector (§5.4)
 
 
 @dataclass(frozen=True)
@@ -57,8 +58,21 @@ class PinnedQPSettings:
     # and the cell's 4 McCormick inequalities, the same feasible set with a smaller KKT system
     product_form: str = "envelope"
     backend_options: Mapping[str, Any] = field(default_factory=dict)  # forwarded verbatim
+    # which bit groups of the candidate are pinned: the modes always; a gridded scalar whose group is
+    # not pinned ranges over the hull of its sections (its chord / McCormick box is the whole range).
+    # The paper pins all 130 bits; ("modes", "theta", "a") frees the vertex cells, the bits a nearest
+    # neighbour gets wrong most often (shared/design/verified-route.md)
+    pinned: tuple[str, ...] = PIN_GROUPS
 
     def __post_init__(self) -> None:
+        if (
+            not isinstance(self.pinned, tuple)
+            or "modes" not in self.pinned
+            or set(self.pinned) - set(PIN_GROUPS)
+        ):
+            raise ValueError(
+                f"PinnedQPSettings.pinned must be a tuple of {PIN_GROUPS} with 'modes', got {self.pinned!r}"
+            )
         if not isinstance(self.backend, str) or not (
             self.backend in PERSISTENT_BACKENDS or self.backend.startswith("qpsolvers:")
         ):
@@ -141,6 +155,9 @@ class PinnedQP:
         lin_vals, consts, q, _ = self._theta_part(st, instance.theta)
         qsec = st.bl.sections(y)
         boxes = st.box_table[np.arange(len(st.box_vars)), qsec[st.box_group]]  # (n_box, 2)
+        free = st.free_mask(self.settings.pinned)
+        if free.any():
+            boxes[free] = st.box_hull[free]
         vals = np.zeros(len(st.perm))
         vals += lin_vals
         vals[st.const_entries] = st.const_values

@@ -180,6 +180,14 @@ class QPStructure:
         for k, v in enumerate(self.box_vars):
             tab = self.bl.var_boxes[v][1]
             self.box_table[k, : len(tab)] = tab
+        # per gridded scalar: its group's kind ("theta", "a", "v") and the hull of all its sections,
+        # the box it gets when its group is not pinned
+        kinds = [self.bl.groups[g].name.split(".")[0].rstrip("01") for g in self.box_group]
+        self.box_kind = np.array(kinds)
+        self.box_hull = np.stack(
+            [np.nanmin(self.box_table[:, :, 0], axis=1), np.nanmax(self.box_table[:, :, 1], axis=1)], axis=1
+        )
+        self._free: dict[tuple[str, ...], np.ndarray] = {}
         self.box_pos = {int(v): k for k, v in enumerate(self.box_vars)}
         self.sq_box = np.array([self.box_pos[i] for i in self.squares], dtype=int)
         self.pa_box = np.array([self.box_pos[a] for a, _ in self.products], dtype=int)
@@ -211,6 +219,12 @@ class QPStructure:
         return np.concatenate([np.arange(nx), np.arange(lam0, self.n) if form == "corners" else []]).astype(
             int
         )
+
+    def free_mask(self, pinned: tuple[str, ...]) -> np.ndarray:
+        """Mask of the gridded scalars whose group kind is not in ``pinned``."""
+        if pinned not in self._free:
+            self._free[pinned] = ~np.isin(self.box_kind, [k for k in pinned if k != "modes"])
+        return self._free[pinned]
 
     def block(self, name: str, a_data: np.ndarray) -> sp.csc_matrix:
         """The named row block with the values of the full CSC data ``a_data`` (a reused matrix)."""
