@@ -149,6 +149,7 @@ def record(method: str, size: int, seed: int, inst: Instance, result: SolveResul
         "verified_success": bool(verdict is not None and verdict.success),
         "solver_success": bool(result.found),
         "any_candidate_claimed": bool(result.extras.get("any_claimed", result.found)),
+        "fallback_used": bool(result.extras.get("fallback_used", False)),
         "solver_status": result.status,
         "objective": None if verdict is None else verdict.objective,
         "cost": None if verdict is None else verdict.cost,
@@ -271,10 +272,13 @@ SUMMARY_COLUMNS = [
     "verified_success",
     "solver_success",
     "any_candidate_claimed",
+    "fallback_used",
     "avg_time_ms",
     "median_time_ms",
+    "p99_time_ms",
     "max_time_ms",
     "avg_objective",
+    "avg_cost",
     "avg_trials",
     "solver",
     "paper_success",
@@ -310,10 +314,15 @@ def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
                 "any_candidate_claimed": (
                     f"{np.mean([r.get('any_candidate_claimed', r['solver_success']) for r in recs]):.2%}"
                 ),
+                "fallback_used": f"{np.mean([r.get('fallback_used', False) for r in recs]):.2%}",
                 "avg_time_ms": f"{np.mean([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
                 "median_time_ms": f"{np.median([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
+                "p99_time_ms": f"{np.percentile([r['solve_time_s'] for r in ok], 99) * 1e3:.1f}"
+                if ok
+                else "/",
                 "max_time_ms": f"{np.max([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
                 "avg_objective": f"{np.mean([r['objective'] for r in ok]):.0f}" if ok else "/",
+                "avg_cost": f"{np.mean([r['cost'] for r in ok]):.0f}" if ok else "/",
                 "avg_trials": f"{np.mean([r['trials'] for r in ok]):.2f}" if ok else "/",
                 "solver": recs[0]["solver"],
                 "paper_success": paper[0],
@@ -334,8 +343,8 @@ def write_summary(rows: list[dict], args: Args) -> str:
         writer.writerows(rows)
     head = (
         "| method | data | n | verified success | solver-claimed (returned) | solver-claimed (any candidate, "
-        "the paper's rule) | avg time | median time | max time "
-        "| avg obj | avg trials | solver | paper: success | avg time | max time | avg obj | trials |"
+        "the paper's rule) | fallback used | avg time | median time | p99 time | max time "
+        "| avg obj | avg cost px² | avg trials | solver | paper: success | avg time | max time | avg obj | trials |"
     )
     lines = [head, "|" + "---|" * len(SUMMARY_COLUMNS)]
     for r in rows:

@@ -48,6 +48,10 @@ class SolverPolicy:
             ``bookshelf_env.verify`` accepts; ``"solver"`` at the first the solver calls found
             (the paper's rule). Either way the wall time covers the proposal, every solve and
             every verification up to the stop.
+        fallback: an optional last resort, a solver called as ``fallback.solve(instance, None,
+            trial)`` when no candidate was accepted (e.g. the constructive placement, which
+            succeeds on every generated instance). Its use is counted as a trial and reported in
+            ``extras["fallback_used"]``, so success without it can be read off the records.
     """
 
     def __init__(
@@ -58,6 +62,7 @@ class SolverPolicy:
         k: int = 1,
         shelf: Shelf | None = None,
         stop_on: str = "verify",
+        fallback: Solver | None = None,
     ) -> None:
         if not isinstance(k, int) or k < 1:
             raise ValueError(f"SolverPolicy.k must be an int >= 1, got {k!r}")
@@ -66,6 +71,7 @@ class SolverPolicy:
         self.stop_on = stop_on
         self.solver, self.guess, self.proposer, self.k = solver, guess, proposer, k
         self.shelf = shelf or Shelf()
+        self.fallback = fallback
         self.last_result: SolveResult | None = None
 
     @property
@@ -96,20 +102,27 @@ class SolverPolicy:
         claimed = False  # the paper's rule: some candidate's solver status was success
         result: SolveResult | None = None
         candidates = self._candidates(instance)
+        accepted = False
         for trial, guess in enumerate(candidates, start=1):
             result = self.solver.solve(instance, guess, trial=trial)
             solver_time += result.solver_time
             claimed = claimed or result.found
             if self.stop_on == "solver":
-                if result.found:
-                    break
-            elif trial == len(candidates):
+                accepted = result.found
+            elif trial == len(candidates) and self.fallback is None:
                 break  # the last candidate is returned whatever verify says: no need to ask it
-            elif result.placement is not None and verify(instance, result.placement).success:
+            else:
+                accepted = result.placement is not None and verify(instance, result.placement).success
+            if accepted:
                 break
+        fallback_used = False
+        if not accepted and self.fallback is not None:
+            result = self.fallback.solve(instance, None, trial=len(candidates) + 1)
+            solver_time += result.solver_time
+            fallback_used = True
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
             result = SolveResult(False, None, None, "no candidates proposed", trials=0)
-        extras = {**result.extras, "any_claimed": claimed}
+        extras = {**result.extras, "any_claimed": claimed, "fallback_used": fallback_used}
         result = replace(
             result, wall_time=time.perf_counter() - start, solver_time=solver_time, extras=extras
         )
