@@ -344,7 +344,8 @@ def write_summary(rows: list[dict], args: Args) -> str:
     head = (
         "| method | data | n | verified success | solver-claimed (returned) | solver-claimed (any candidate, "
         "the paper's rule) | fallback used | avg time | median time | p99 time | max time "
-        "| avg obj | avg cost px² | avg trials | solver | paper: success | avg time | max time | avg obj | trials |"
+        "| avg obj | avg cost px² | avg trials | solver "
+        "| paper: success | avg time | max time | avg obj | trials |"
     )
     lines = [head, "|" + "---|" * len(SUMMARY_COLUMNS)]
     for r in rows:
