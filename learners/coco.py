@@ -35,6 +35,23 @@ from learners.base import (
     training_arrays,
 )
 
+STRATEGIES = ("all", "modes_theta_a", "modes")
+
+
+def strategy_width(strategy: str, n_books: int, n_bits: int) -> int:
+    """How many leading bits of the binary vector (solvers.relaxation layout) make a class."""
+    if strategy == "all":
+        return n_bits
+    from solvers.model import BookshelfModel
+    from solvers.relaxation import BinaryLayout
+
+    layout = BinaryLayout(BookshelfModel(n_books))
+    if layout.n_bits != n_bits:
+        raise ValueError(f"binary vectors of {n_bits} bits do not match the default grid's {layout.n_bits}")
+    if strategy == "modes":
+        return layout.n_z
+    return next(g.offset for g in layout.groups if g.name.startswith("v."))
+
 
 def _torch():
     try:
@@ -58,8 +75,14 @@ class CoCoConfig:
     patience: int = 10  # epochs without a better validation loss before stopping
     seed: int = 0
     threads: int = 2  # torch intra-op threads
+    # what a class is: "all" bits (the paper's: every distinct 130-vector), "modes_theta_a" (the
+    # modes and the θ and a sections, 66 bits for N = 3: what a pinned QP with free vertex cells
+    # reads) or "modes" (18 bits). A class proposes the first training vector that has it.
+    strategy: str = "all"
 
     def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"CoCoConfig.strategy must be one of {STRATEGIES}, got {self.strategy!r}")
         for name in ("hidden", "batch_size", "epochs", "patience", "threads"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -132,8 +155,11 @@ class CoCoProposer:
         torch = _torch()
         cfg = self.config
         theta, binaries = training_arrays(data, "binaries")
-        n_books_from_theta(theta.shape[1])
-        strategies, labels = np.unique(np.rint(binaries).astype(np.int8), axis=0, return_inverse=True)
+        bits = np.rint(binaries).astype(np.int8)
+        width = strategy_width(cfg.strategy, n_books_from_theta(theta.shape[1]), bits.shape[1])
+        _, first, labels = np.unique(bits[:, :width], axis=0, return_index=True, return_inverse=True)
+        labels = labels.ravel()
+        strategies = bits[first]  # each class's first training vector (the whole vector, all groups)
         self.strategies_ = strategies
         self.data_size_ = len(theta)
         self.mean_ = theta.mean(axis=0)

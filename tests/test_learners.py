@@ -160,3 +160,27 @@ def test_bc_fits_a_smooth_map_and_proposes_distinct_candidates(tmp_path):
     bc.save(tmp_path / "bc")
     again = BCProposer.load(tmp_path / "bc", n_books=3)
     np.testing.assert_allclose(again.predict(theta[3]), bc.predict(theta[3]), rtol=1e-5, atol=1e-5)
+
+
+def test_coco_strategies_can_group_the_bits_by_their_leading_groups():
+    pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer, strategy_width
+
+    assert strategy_width("modes", 3, 130) == 18 and strategy_width("modes_theta_a", 3, 130) == 66
+    from solvers.model import BookshelfModel
+    from solvers.relaxation import BinaryLayout
+
+    n_bits_5 = BinaryLayout(BookshelfModel(5)).n_bits
+    assert strategy_width("modes", 5, n_bits_5) == 28  # derived from N, not fixed at N = 3
+    rng = np.random.default_rng(0)
+    theta = rng.normal(size=(40, 17))
+    bits = rng.integers(0, 2, size=(40, 130)).astype(np.int8)
+    bits[:, :18] = bits[rng.integers(0, 3, size=40), :18]  # three distinct mode strategies
+    data = ArrayData(theta, binaries=bits)
+    whole = CoCoProposer(CoCoConfig(hidden=8, epochs=1)).fit(data)
+    modes = CoCoProposer(CoCoConfig(hidden=8, epochs=1, strategy="modes")).fit(data)
+    assert whole.n_strategies == 40 and modes.n_strategies == 3
+    proposed = modes.propose(theta[0], 3)
+    assert len({tuple(p[:18]) for p in proposed}) == 3 and all(p.shape == (130,) for p in proposed)
+    with pytest.raises(ValueError, match="strategy"):
+        CoCoConfig(strategy="cells")
