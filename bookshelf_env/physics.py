@@ -3,6 +3,10 @@
 This is the only module that imports pymunk. The world lives in the optimisation frame (y up,
 origin on the floor's centre), so no coordinate conversion is needed: gravity points to -y.
 
+The stability test steps chipmunk directly and reads the books' states in one C call per frame
+(pymunk's own batch iterator), so that it can stop early at rest (:class:`RestStop`) cheaply; both
+are checked bitwise against pymunk's Python API (tests/test_fast_verify.py).
+
 The simulator settings are part of the environment's version: "stable" means stable under exactly
 these settings. They follow the paper's generator (formulation.md §2): gravity 1000 px/s², book
 mass 5 and friction 0.1, walls with friction 1.0 and elasticity 0.5, frames of 1/60 s. Two changes
@@ -17,6 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk_cffi import ffi as _ffi
+from pymunk._chipmunk_cffi import lib as _chipmunk
+from pymunk.batch import BodyFields
 
 from bookshelf_env.geometry import Shelf
 
@@ -58,6 +65,51 @@ class PhysicsConfig:
 
 
 @dataclass(frozen=True)
+class RestStop:
+    """When the stability test may end before its full duration without changing its verdict.
+
+    At rest: for ``rest_frames`` consecutive frames every book's stored velocity (times
+    ``frame_dt``) and its pose change over the frame are below ``rest_px`` (per centre coordinate,
+    and for rotation at the collision shape's farthest point), and no book speeds up from one of
+    those frames to the next (unless it moves less than ``still_px``). Both velocity and pose are
+    needed: chipmunk's overlap correction moves bodies whose stored velocity is zero, so a
+    velocity-only rule (or pymunk's sleeping) stops while books are still being pushed apart. The
+    speeding-up test catches a book creeping off a balance, which accelerates from rest.
+
+    At rest it stops only if no book is near a limit of the verdict: displacement and rotation
+    from the start must be further from ``max_displacement_px`` and ``max_rotation_rad`` than
+    ``margin_px`` and ``margin_rad``, or than the drift at the rest threshold over the frames left
+    if that is larger; and a book's lowest point must be further from the floor than its own
+    drift over the frames left (floor contact, and so ``on_floor``, cannot change). Otherwise the
+    run goes on, to the full duration if need be; it never stops because a book passed a limit
+    (books overshoot and come back).
+    """
+
+    max_displacement_px: float  # the verdict's limits (verify's Tolerances)
+    max_rotation_rad: float
+    rest_px: float = 1e-3  # px per frame
+    rest_frames: int = 3  # consecutive frames at rest
+    margin_px: float = 0.05  # px from the displacement limit, at least
+    margin_rad: float = 1e-3  # rad from the rotation limit, at least
+    still_px: float = 1e-9  # px per frame: a book moving less is still, even if its motion grows
+
+    def __post_init__(self) -> None:
+        for name in (
+            "max_displacement_px",
+            "max_rotation_rad",
+            "rest_px",
+            "margin_px",
+            "margin_rad",
+            "still_px",
+        ):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"RestStop.{name} must be >= 0 and finite, got {value!r}")
+        if not isinstance(self.rest_frames, int) or self.rest_frames < 1:
+            raise ValueError(f"RestStop.rest_frames must be an int >= 1, got {self.rest_frames!r}")
+
+
+@dataclass(frozen=True)
 class SettleResult:
     """Outcome of :func:`settle`."""
 
@@ -74,6 +126,7 @@ class StabilityReport:
     rotation: np.ndarray  # (B,) rad, |final θ - start θ|
     on_floor: np.ndarray  # (B,) bool, touches the floor at the end
     final_poses: np.ndarray  # (B, 3)
+    frames: int = 0  # frames simulated: fewer than the full duration when a RestStop ended it
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, StabilityReport):
@@ -143,6 +196,8 @@ class ShelfWorld:
             space.add(body, shape)
             self.bodies.append(body)
             self.shapes.append(shape)
+        self._core_half = np.column_stack([sizes[:, 0] / 2 - r, sizes[:, 1] / 2 - r])  # (B, 2) px
+        self._reader: _StateReader | None = None  # made on first use: settle() does not need it
 
     def _add_static_box(self, x0: float, x1: float, y0: float, y1: float) -> pymunk.Poly:
         box = pymunk.Poly(self.space.static_body, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
@@ -161,6 +216,22 @@ class ShelfWorld:
         """(B, 3) current poses; angles as pymunk integrates them (not wrapped)."""
         return np.array([(b.position.x, b.position.y, b.angle) for b in self.bodies]).reshape(-1, 3)
 
+    def state(self) -> np.ndarray:
+        """(B, 6) rows θ, x, y, vx, vy, ω of every book (a copy), read in one C call."""
+        return self.reader().read().copy()
+
+    def reader(self) -> _StateReader:
+        """This world's state reader (see :class:`_StateReader`)."""
+        if self._reader is None:
+            self._reader = _StateReader(self.space, self.bodies)
+        return self._reader
+
+    def floor_clearance(self, state: np.ndarray) -> np.ndarray:
+        """(B,) height of each rounded collision shape's lowest point above the floor, px."""
+        c, s = np.abs(np.cos(state[:, 0])), np.abs(np.sin(state[:, 0]))
+        hw, hh = self._core_half[:, 0], self._core_half[:, 1]
+        return state[:, 2] - hw * s - hh * c - self.config.corner_radius
+
     def kinetic_energies(self) -> np.ndarray:
         """(B,) pymunk's kinetic energy per book (m|v|² + Iω², without the ½)."""
         return np.array([b.kinetic_energy for b in self.bodies])
@@ -173,6 +244,51 @@ class ShelfWorld:
                 if hit.shape is self.floor and hit.contact_point_set.points:
                     touching[i] = True
         return touching
+
+
+class _StateReader:
+    """θ, x, y, vx, vy, ω of every book in one C call, into one fixed array: for per-frame checks.
+
+    It drives pymunk's batch iterator (``pymunk.batch.get_space_bodies``) with arrays it owns and
+    frees (``pymunk.batch.Buffer`` never frees its own, a leak per world). The iteration order and
+    the packing are checked against the bodies once, at construction.
+    """
+
+    _FIELDS = BodyFields.ANGLE | BodyFields.POSITION | BodyFields.VELOCITY | BodyFields.ANGULAR_VELOCITY
+    _layout_checked = False
+
+    def __init__(self, space: pymunk.Space, bodies: list[pymunk.Body]) -> None:
+        n = len(bodies)
+        # Room for every body of the space (the books and the static body) and more: the iterator
+        # grows an array one slot before it is full, and a grown array would move under the view.
+        self._floats = _ffi.gc(_chipmunk.pmFloatArrayNew(6 * (n + 4)), _chipmunk.pmFloatArrayFree)
+        self._ints = _ffi.gc(_chipmunk.pmIntArrayNew(n + 4), _chipmunk.pmIntArrayFree)
+        self._data = _ffi.new("pmBatchedData *")
+        self._data.floatArray, self._data.intArray = self._floats, self._ints
+        self._owner, self._space = space, space._space  # the pymunk Space owns the C space: keep it alive
+        self._each = _ffi.addressof(_chipmunk, "pmSpaceBodyGetIteratorFuncBatched")
+        self._data.fields = (self._FIELDS | BodyFields.BODY_ID).value
+        self._call()
+        ids = [int(self._ints.arr[k]) for k in range(min(n, self._ints.num))]
+        assert ids == [b.id for b in bodies], "pymunk's body iteration order is not the books' order"
+        self._data.fields = self._FIELDS.value
+        address = self._floats.arr
+        self._view = np.frombuffer(_ffi.buffer(address, _ffi.sizeof("cpFloat") * 6 * n), dtype=float)
+        self._view = self._view.reshape(n, 6)
+        if not _StateReader._layout_checked:  # the packing cannot change within a process
+            expected = [(b.angle, *b.position, *b.velocity, b.angular_velocity) for b in bodies]
+            assert np.array_equal(self.read(), np.array(expected).reshape(n, 6)), "batch layout changed"
+            assert self._floats.arr == address, "the batch array moved"
+            _StateReader._layout_checked = True
+
+    def _call(self) -> None:
+        self._floats.num = self._ints.num = 0
+        _chipmunk.cpSpaceEachBody(self._space, self._each, self._data)
+
+    def read(self) -> np.ndarray:
+        """The current (B, 6) state: a view, overwritten by the next read; valid while the world lives."""
+        self._call()
+        return self._view
 
 
 def settle(
@@ -203,13 +319,110 @@ def stability_report(
     poses: np.ndarray,
     config: PhysicsConfig | None = None,
     duration: float = 1.0,
+    stop: RestStop | None = None,
 ) -> StabilityReport:
-    """Build a fresh world at ``poses``, let it run ``duration`` s, and measure what moved."""
+    """Build a fresh world at ``poses``, let it run ``duration`` s, and measure what moved.
+
+    With ``stop`` the run may end early at rest (see :class:`RestStop`); without it every frame is
+    simulated. The steps are the same either way: pymunk's ``Space.step`` is called once and then
+    chipmunk's ``cpSpaceStep`` directly, which is what ``Space.step`` does without its Python
+    bookkeeping (no callbacks or deferred additions exist here), so the physics is bitwise the
+    same as frame-by-frame ``ShelfWorld.step_frame``.
+    """
     world = ShelfWorld(shelf, sizes, poses, config)
-    start = world.poses()
-    for _ in range(int(round(duration / world.config.frame_dt))):
-        world.step_frame()
-    final = world.poses()
-    displacement = np.linalg.norm(final[:, :2] - start[:, :2], axis=1)
-    rotation = np.abs(final[:, 2] - start[:, 2])
-    return StabilityReport(displacement, rotation, world.on_floor(), final)
+    cfg = world.config
+    frames = int(round(duration / cfg.frame_dt))
+    h = cfg.frame_dt / cfg.substeps
+    start = world.state()
+    done = _run(world, frames, h, start, stop)
+    final = world.state() if done else start
+    displacement = np.linalg.norm(final[:, 1:3] - start[:, 1:3], axis=1)
+    rotation = np.abs(final[:, 0] - start[:, 0])
+    return StabilityReport(displacement, rotation, world.on_floor(), final[:, [1, 2, 0]], done)
+
+
+def _run(world: ShelfWorld, frames: int, h: float, start: np.ndarray, stop: RestStop | None) -> int:
+    """Step ``world`` up to ``frames`` frames of ``substeps`` steps of ``h``; return frames done."""
+    if frames == 0:
+        return 0
+    substeps = world.config.substeps
+    space, raw = world.space, world.space._space
+    step = _chipmunk.cpSpaceStep
+    space.step(h)  # once through pymunk: it checks every dynamic body's mass and moment
+    for _ in range(substeps - 1):
+        step(raw, h)
+    if stop is None:
+        for _ in range((frames - 1) * substeps):
+            step(raw, h)
+        return frames
+    cfg = world.config
+    # change = |state - previous| * weight, per column θ, x, y, vx, vy, ω: the pose change over the
+    # frame in px (rotation at the corners), and the stored velocity times the frame time.
+    radius = np.hypot(world._core_half[:, 0], world._core_half[:, 1]) + cfg.corner_radius  # (B,) px
+    ones = np.ones_like(radius)
+    weight = np.column_stack(
+        [radius, ones, ones, cfg.frame_dt * ones, cfg.frame_dt * ones, cfg.frame_dt * radius]
+    )
+    limits = np.array([stop.max_rotation_rad, stop.max_displacement_px])
+    recent = np.zeros((stop.rest_frames, len(radius), 3))  # pose changes of the last frames at rest
+    previous = np.zeros_like(start)  # its velocity columns stay 0
+    previous[:, :3] = start[:, :3]
+    change = np.empty_like(start)
+    read = world.reader().read
+    at_rest, last = 0, np.full_like(radius, np.inf)  # last: per-book change of the previous frame at rest
+    for frame in range(1, frames):
+        now = read()
+        np.subtract(now, previous, out=change)
+        np.abs(change, out=change)
+        change *= weight
+        if change.max() < stop.rest_px:
+            per_book = change.max(axis=1)
+            # A book speeding up is not at rest (one creeping off a balance accelerates from rest):
+            # its frame starts a new count.
+            growing = at_rest > 0 and bool((per_book > np.maximum(last, stop.still_px)).any())
+            at_rest = 1 if growing else at_rest + 1
+            last = per_book
+            recent[frame % stop.rest_frames] = change[:, :3]
+            if at_rest >= stop.rest_frames and _clear_of_limits(
+                world, start, now, radius, limits, recent.max(axis=0), frames - frame, stop
+            ):
+                return frame
+        else:
+            at_rest = 0
+        previous[:, :3] = now[:, :3]
+        for _ in range(substeps):
+            step(raw, h)
+    return frames
+
+
+def _clear_of_limits(
+    world: ShelfWorld,
+    start: np.ndarray,
+    state: np.ndarray,
+    radius: np.ndarray,
+    limits: np.ndarray,
+    rate: np.ndarray,
+    frames_left: int,
+    stop: RestStop,
+) -> bool:
+    """Whether every book is clear of each limit by the margins of :class:`RestStop`.
+
+    ``limits`` are (rotation, displacement); ``rate`` (B, 3) the largest pose changes per frame
+    (θ at the corners, x, y; px) over the last frames at rest. The limits use the fixed margins or
+    the drift at the rest threshold over the frames left, whichever is larger. Floor contact
+    (lowest point at or below the floor, exactly as pymunk's query decides it) uses each book's
+    own drift over the frames left, which bounds its lowest point's motion: a settled book sinks
+    slowly into the floor towards the collision slop, so a fixed margin there would rarely let a
+    run stop, and one would not be needed.
+    """
+    margin_px = max(stop.margin_px, frames_left * stop.rest_px)
+    margin_rad = np.maximum(stop.margin_rad, frames_left * stop.rest_px / radius)
+    moved = state[:, :3] - start[:, :3]
+    rotation = np.abs(moved[:, 0])
+    displacement = np.hypot(moved[:, 1], moved[:, 2])
+    floor_drift = frames_left * (rate[:, 0] + rate[:, 2])
+    return bool(
+        np.abs(displacement - limits[1]).min() > margin_px
+        and (np.abs(rotation - limits[0]) > margin_rad).all()
+        and (np.abs(world.floor_clearance(state)) > floor_drift).all()
+    )
