@@ -9,21 +9,40 @@ book in hand. It succeeds when it is
   than the tolerances, and every book still touches the floor.
 
 Solvers never decide success; their own claim is reported beside this verdict.
+
+Two shortcuts, with vectorised geometry and a tight step loop, make ``verify`` two to three times
+faster without changing any ``success`` (measured against the full run by
+``benchmarks/verify_speed.py``, tested in ``tests/test_fast_verify.py``):
+
+- When the exact geometry already fails, the stability test is skipped (``physics="if_feasible"``,
+  the default): such a placement fails whatever physics does. Its verdict then has ``stable=False``,
+  ``stability=None`` and only geometric violations; ``physics="always"`` runs the test anyway and
+  reports the physics violations too, as ``verify`` did before.
+- The stability test ends early once the scene is at rest and no book is near a limit
+  (``Tolerances.early_stop``, see ``physics.RestStop``); the motion it reports then is that of the
+  moment it stopped, within a few hundredths of a px of the full run's (at most 0.018 measured).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
-from bookshelf_env.geometry import floor_gap, outside_distance, penetration_depth, vertices
+from bookshelf_env.geometry import vertices
 from bookshelf_env.instance import Instance
-from bookshelf_env.physics import PhysicsConfig, StabilityReport, stability_report
+from bookshelf_env.physics import PhysicsConfig, RestStop, StabilityReport, stability_report
 
 # Beyond this distance from the shelf a pose is not simulated: it is plainly infeasible, and
 # huge coordinates only make the physics meaningless.
 _SIMULATION_LIMIT_PX = 1e4
+
+_TO_NORMAL = np.array([-1.0, 1.0])  # an edge (e_x, e_y) reversed and times this is its normal
+
+PhysicsMode = Literal["if_feasible", "always"]
+_PHYSICS_MODES = ("if_feasible", "always")
 
 
 @dataclass(frozen=True)
@@ -50,6 +69,9 @@ class Tolerances:
     max_rotation_rad: float = 0.1  # rotation allowed during the stability test
     settle_time: float = 1.0  # s simulated in the stability test
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    # End the stability test once the scene is at rest away from every limit (physics.RestStop);
+    # False simulates all of settle_time (the reference the early stop is tested against).
+    early_stop: bool = True
 
     def __post_init__(self) -> None:
         for name in (
@@ -65,6 +87,8 @@ class Tolerances:
                 raise ValueError(f"Tolerances.{name} must be >= 0 and finite, got {value!r}")
         if not -1.0 <= self.upright_cos <= 1.0:
             raise ValueError(f"Tolerances.upright_cos must be in [-1, 1], got {self.upright_cos!r}")
+        if not isinstance(self.early_stop, bool):
+            raise ValueError(f"Tolerances.early_stop must be True or False, got {self.early_stop!r}")
 
 
 @dataclass(frozen=True)
@@ -94,8 +118,10 @@ class Verdict:
     stable: bool  # the stability test passed (False if it was not run)
     objective: float  # the paper's f, constant dropped (formulation.md §4), px²; inf if overflowed
     cost: float  # true squared displacement of the stored books' centres, px²; inf if overflowed
-    violations: tuple[Violation, ...]
-    stability: StabilityReport | None  # None when the placement was too far off to simulate
+    violations: tuple[Violation, ...]  # geometry first, then physics (if the test ran)
+    # None when the stability test did not run: the placement was too far off to simulate, or its
+    # geometry failed and verify ran with physics="if_feasible" (the default).
+    stability: StabilityReport | None
 
     def kinds(self) -> set[str]:
         """The kinds of violation present."""
@@ -137,28 +163,59 @@ def displacement_cost(instance: Instance, placement: np.ndarray) -> float:
 
 
 def _geometry_violations(instance: Instance, placement: np.ndarray, tol: Tolerances) -> list[Violation]:
-    verts = vertices(instance.sizes, placement)
+    """Every geometric violation, in the order overlaps (by pair), then per book outside, floor, upright.
+
+    Vectorised over books and pairs; the arithmetic is that of ``geometry.penetration_depth``,
+    ``outside_distance`` and ``floor_gap``, so the amounts are the same numbers.
+    """
+    verts = vertices(instance.sizes, placement)  # (B, 4, 2)
     found: list[Violation] = []
-    n = len(placement)
-    near = np.abs(placement[:, :2]).max(axis=1) <= _SIMULATION_LIMIT_PX
-    for i in range(n):
-        for k in range(i + 1, n):
-            if not (near[i] and near[k]):
-                continue  # a book that far off is outside the shelf, and said so below
-            depth = penetration_depth(verts[i], verts[k])
-            if depth > tol.overlap_px:
-                found.append(Violation("overlap", (i, k), depth))
-    for i in range(n):
-        beyond = outside_distance(verts[i], instance.shelf)
-        if beyond > tol.outside_px:
-            found.append(Violation("outside_shelf", (i,), beyond))
-        gap = floor_gap(verts[i])
-        if gap > tol.floor_gap_px:
-            found.append(Violation("not_on_floor", (i,), gap))
-        cos = float(np.cos(placement[i, 2]))
-        if cos < tol.upright_cos:
-            found.append(Violation("upside_down", (i,), cos))
+    # a book that far off is outside the shelf, and said so below; it is in no pair
+    near = np.flatnonzero(np.abs(placement[:, :2]).max(axis=1) <= _SIMULATION_LIMIT_PX)
+    if len(near) > 1:
+        first, second = _pairs(len(near))
+        depth = _pair_depths(verts[near], first, second)
+        for a, b, d in zip(near[first].tolist(), near[second].tolist(), depth.tolist(), strict=True):
+            if d > tol.overlap_px:
+                found.append(Violation("overlap", (a, b), d))
+    shelf = instance.shelf
+    x, y = verts[..., 0], verts[..., 1]
+    beyond = np.stack([shelf.left - x, x - shelf.right, -y, y - shelf.height]).max(axis=(0, 2)).tolist()
+    gap = y.min(axis=1).tolist()
+    cos = np.cos(placement[:, 2]).tolist()
+    for i in range(len(placement)):
+        if beyond[i] > tol.outside_px:
+            found.append(Violation("outside_shelf", (i,), beyond[i]))
+        if gap[i] > tol.floor_gap_px:
+            found.append(Violation("not_on_floor", (i,), gap[i]))
+        if cos[i] < tol.upright_cos:
+            found.append(Violation("upside_down", (i,), cos[i]))
     return found
+
+
+@functools.cache
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays (first, second) of the pairs first < second of n books (read-only: cached)."""
+    first, second = np.triu_indices(n, k=1)
+    first.setflags(write=False)
+    second.setflags(write=False)
+    return first, second
+
+
+def _pair_depths(verts: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """Separating-axis penetration depth of the pairs (first[p], second[p]) of convex polygons.
+
+    The same operations as ``geometry.penetration_depth`` on every pair at once.
+    """
+    edges = verts[:, [1, 2, 3, 0]] - verts  # (B, 4, 2)
+    normals = edges[..., ::-1] * _TO_NORMAL  # (-e_y, e_x)
+    normals /= np.sqrt((normals * normals).sum(axis=-1, keepdims=True))  # np.linalg.norm's arithmetic
+    # (owner of the axes, book, vertex, axis); matmul as in penetration_depth, for the same rounding
+    proj = verts[None] @ np.swapaxes(normals, 1, 2)[:, None]
+    hi, lo = proj.max(axis=2), proj.min(axis=2)  # (owner, book, axis)
+    # overlap[o, i, k]: the smallest overlap of books i and k along the axes of book o
+    overlap = (np.minimum(hi[:, :, None], hi[:, None]) - np.maximum(lo[:, :, None], lo[:, None])).min(axis=-1)
+    return np.minimum(overlap[first, first, second], overlap[second, first, second])
 
 
 def _stability_violations(report: StabilityReport, tol: Tolerances) -> list[Violation]:
@@ -173,26 +230,40 @@ def _stability_violations(report: StabilityReport, tol: Tolerances) -> list[Viol
     return found
 
 
-def verify(instance: Instance, placement: np.ndarray, tolerances: Tolerances | None = None) -> Verdict:
+def verify(
+    instance: Instance,
+    placement: np.ndarray,
+    tolerances: Tolerances | None = None,
+    *,
+    physics: PhysicsMode = "if_feasible",
+) -> Verdict:
     """Judge a placement of all N+1 books; see the module docstring for the rules.
 
+    Args:
+        instance: the problem.
+        placement: (N+1, 3) poses, stored books in index order, then the book in hand.
+        tolerances: how exact; ``Tolerances()`` when None.
+        physics: ``"if_feasible"`` runs the stability test only when the geometry passes (the
+            verdict's ``success`` is the same either way); ``"always"`` runs it for every placement
+            near the shelf, to report physics violations beside geometric ones.
+
     Raises:
-        ValueError: the placement has the wrong shape or a non-finite entry.
+        ValueError: the placement has the wrong shape or a non-finite entry, or ``physics`` is not
+            one of the two modes.
     """
+    if physics not in _PHYSICS_MODES:
+        raise ValueError(f"verify's physics must be one of {_PHYSICS_MODES}, got {physics!r}")
     tol = tolerances or Tolerances()
     arr = check_placement(instance, placement)
     violations = _geometry_violations(instance, arr, tol)
-    report = None
-    if np.abs(arr[:, :2]).max() <= _SIMULATION_LIMIT_PX:
-        report = stability_report(instance.shelf, instance.sizes, arr, tol.physics, tol.settle_time)
+    feasible = not violations
+    report, stable = None, False
+    if (feasible or physics == "always") and np.abs(arr[:, :2]).max() <= _SIMULATION_LIMIT_PX:
+        stop = RestStop(tol.max_displacement_px, tol.max_rotation_rad) if tol.early_stop else None
+        report = stability_report(instance.shelf, instance.sizes, arr, tol.physics, tol.settle_time, stop)
         motion = _stability_violations(report, tol)
         violations.extend(motion)
         stable = not motion
-    else:
-        stable = False
-    feasible = not any(
-        v.kind in ("overlap", "outside_shelf", "not_on_floor", "upside_down") for v in violations
-    )
     with np.errstate(over="ignore", invalid="ignore"):
         f, cost = objective(instance, arr), displacement_cost(instance, arr)
     return Verdict(

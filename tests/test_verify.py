@@ -54,7 +54,8 @@ def test_a_book_floating_five_px_is_rejected(upright_scene):
     p[1, 1] += 5.0
     verdict = verify(instance, p)
     assert not verdict.success
-    kinds = {(v.kind, v.books) for v in verdict.violations}
+    assert {(v.kind, v.books) for v in verdict.violations} == {("not_on_floor", (1,))}  # physics skipped
+    kinds = {(v.kind, v.books) for v in verify(instance, p, physics="always").violations}
     assert ("not_on_floor", (1,)) in kinds
     assert ("moved_by_physics", (1,)) in kinds  # it falls the 5 px
 
