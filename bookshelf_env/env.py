@@ -181,7 +181,9 @@ class BookPlaceEnv(gym.Env):
         clipped = np.clip(a, -1.0, 1.0)
         info["clipped"] = bool(np.any(clipped != a))
         placement = action_to_placement(clipped, self.shelf, self.n_books)
-        verdict = verify(self.instance, placement, self.tolerances)
+        # a rendered infeasible placement still shows where physics moves the books (magenta rings)
+        physics = "always" if self.render_mode is not None else "if_feasible"
+        verdict = verify(self.instance, placement, self.tolerances, physics=physics)
         self._placement, self._verdict = placement, verdict
         info.update(verdict=verdict, placement=placement)
         scale = self.n_books * (self.shelf.width**2 + self.shelf.height**2)

@@ -109,7 +109,9 @@ class GenerationConfig:
             # "polish" was a PinnedQPSettings switch (always off for labels) before the polish became a
             # pipeline step; it stays in the spec so datasets written before still load
             "pinned_qp": _jsonable({**asdict(PinnedQPSettings()), "polish": False}),
-            "verify": _jsonable(asdict(Tolerances())),  # the success column depends on these
+            # the success column depends on these; the early stop at rest gives identical verdicts
+            # (tests/test_fast_verify.py), so it is no part of what a dataset must share
+            "verify": _jsonable({k: v for k, v in asdict(Tolerances()).items() if k != "early_stop"}),
         }
         if self.label == "miqp":
             spec["miqp"] = _jsonable(asdict(MIQPSettings(time_limit=self.miqp_time_limit)))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -153,6 +155,7 @@ def test_policy_tries_candidates_in_rank_order_and_stops_at_the_first_verified()
             self.seen = []
 
         def solve(self, instance, guess, trial=1):
+            time.sleep(0.001)  # the wall time it reports is spent
             self.seen.append(guess)
             placement = {"bad": bad, "good": good}.get(guess)
             return SolveResult(
