@@ -1,0 +1,528 @@
+"""Exact re-solve: fix a candidate's modes, rotations and separating normals; solve the convex QP left.
+
+Given an instance and any candidate model vector x (the pinned QP's point, the full MIQP's, an
+MPCC solution, or a KNN neighbour's stored solution of another instance), following
+/work/shared/design/verified-route.md ("The exact re-solve"):
+
+- modes: the largest z of each book (x's rounding when z is near one-hot);
+- rotations: θ_b = atan2(r10, r00) (or θ_b ± π, the same rectangle) clipped into its mode's range
+  (rows H–L: upright |sin θ| ≤ ε_θ, lying |sin θ| ≥ 1 − ε_θ on its side, lean-left θ ≥ 0,
+  lean-right θ ≤ 0, and |θ| ≥ atan(W/H) for a lean on a neighbour, which K2 / L2 need);
+  r00, r01, r10, r11 become the constants of R(θ_b);
+- normals: a_j of a lean contact pair (K1 / L1) is a face normal R(θ) e_x (``lean_normals``);
+  every other a_j comes from ``normals``: "mix" the separating axis of THIS instance's rectangles at
+  x's poses (measured best from KNN neighbours), "vertices" that of x's own vertex entries,
+  "guess" x's a_j normalised.
+
+The QP. Variables: per book p = (x, y) and v1..v4; per pair b_j (46 for N = 3). Objective:
+f(x; Θ) of :mod:`solvers.model` (separable convex: x², y² of the stored books; r00 is fixed).
+Constraints: the rows A, C, E, F, H–L of :mod:`solvers.model` with R, a and z constant, which makes
+every bilinear row linear and exact (v = p + R h, a_jᵀv ≤ b_j, the lean contacts); no grid cells.
+B and D are bounds (the shelf box widened by ``bound_slack`` = 1e-5 px); rows of modes that are
+off are dropped; rows no variable enters (C, F, the sin θ mode rows) hold by construction and are
+checked. A found x is therefore a point of the MIBLP with these modes (the box within
+``bound_slack``); ``max_violation`` is computed from the QP's own residual, which is the exact
+rows at x, against the unwidened bounds (``exact_violations`` adds model.max_violation per family).
+
+Backend: PIQP (``piqp.SparseSolver``), one object per (N, shelf) kept alive with a fixed sparsity
+pattern (explicit zeros kept; inactive mode rows become 0 ≤ 1), only values updated per call; the
+row coefficients are a casadi function of (R, a, z, Θ) built once per (N, shelf). Warm start:
+none (PIQP is an interior-point method; the candidate fixes R, a and z only). ``found`` needs
+PIQP's "solved" and this module's own residual check of every QP row, bound and fixed row within
+``feas_tol``; whether the placement works is ``bookshelf_env.verify``'s verdict, not this one's.
+
+Backend options (``backend_options``, PIQP setting names, forwarded verbatim): ``eps_abs``,
+``eps_rel``, ``eps_duality_gap_rel``, ``check_duality_gap``; the iteration cap and the KKT solver
+are the settings ``max_iter`` and ``kkt_solver``. PIQP's relative duality gap is measured against
+|f| ≈ K(Θ) ~ 1e4 px², so with its defaults positions are accurate to ~1e-3 px (irrelevant to
+``verify``'s 1 px tolerances); ``eps_duality_gap_rel=1e-12`` gives ~3e-5 px for ~4 more iterations.
+
+Example::
+
+    resolver = ExactResolver()
+    result = resolver.solve(instance, neighbour_x)   # SolveResult; found, placement, x, ...
+    result.extras["theta"], result.extras["normals"]  # what the candidate fixed
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from bookshelf_env.geometry import vertices
+from bookshelf_env.instance import Instance
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
+from solvers.result import SolveResult
+
+NORMAL_SOURCES = ("mix", "vertices", "guess")
+LEAN_NORMALS = ("contact", "face", "none")
+ROTATION_FIELDS = ("r00", "r01", "r10", "r11")
+_ANGLE_MARGIN = 1e-7  # rad inside a mode's angle bound, so its row holds after rounding (≤ 1e-5 px)
+_MIN_NORM = 1e-9  # a guessed a_j or a polygon edge shorter than this is degenerate
+_CONTACT_TOL = 1e-6  # px: corners this close to the leaning book's face line keep that face
+
+
+@dataclass(frozen=True)
+class ExactResolveSettings:
+    """Settings of :class:`ExactResolver`."""
+
+    # a_j of a pair that is not a lean contact: "mix" the separating axis of this instance's
+    # rectangles at x's poses (θ as fixed), "vertices" that of x's own vertex entries (a neighbour's
+    # book sizes), "guess" x's a_j normalised (falls back to "mix" where a_j ≈ 0)
+    normals: str = "mix"
+    # a_j of a lean contact pair (K1 / L1 against a neighbour): "contact" the face the contact lies
+    # on at x (the leaning book's, or the neighbour's when x's corner rests on that face instead),
+    # "face" always the leaning book's face normal (verified-route.md), "none" as ``normals``
+    lean_normals: str = "contact"
+    max_iter: int | None = None  # PIQP iteration cap; None: PIQP's own (250)
+    # PIQP's KKT solver (a piqp.KKTSolver name). Its default "sparse_ldlt" stalls at the iteration
+    # limit on some feasible re-solves that Clarabel solves; "sparse_ldlt_cond" solved all of them
+    # (benchmarks/exact_resolve.py --kkt)
+    kkt_solver: str = "sparse_ldlt_cond"
+    feas_tol: float = 1e-4  # px, largest residual of the QP's rows and bounds to call it found
+    # px: the shelf box (B) and the position bounds are widened by this. An IPOPT solution (the MPCC)
+    # relaxes bounds by 1e-8 relative, 8.8e-7 px at the walls: a shelf packed wall to wall is then
+    # infeasible once θ is fixed. max_violation still measures against the unwidened bounds
+    bound_slack: float = 1e-5
+    exact_violations: bool = False  # also run model.max_violation (per family; ≈ 0.6 ms)
+    backend_options: Mapping[str, Any] = field(default_factory=dict)  # PIQP settings, verbatim
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("normals", NORMAL_SOURCES), ("lean_normals", LEAN_NORMALS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"ExactResolveSettings.{name} must be one of {allowed}, got {getattr(self, name)!r}"
+                )
+        if self.max_iter is not None and (
+            isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1
+        ):
+            raise ValueError(
+                f"ExactResolveSettings.max_iter must be None or an int >= 1, got {self.max_iter!r}"
+            )
+        if (
+            isinstance(self.feas_tol, bool)
+            or not isinstance(self.feas_tol, int | float)
+            or not np.isfinite(self.feas_tol)
+            or self.feas_tol <= 0
+        ):
+            raise ValueError(
+                f"ExactResolveSettings.feas_tol must be a positive finite number (px), got {self.feas_tol!r}"
+            )
+        if (
+            isinstance(self.bound_slack, bool)
+            or not isinstance(self.bound_slack, int | float)
+            or not 0 <= self.bound_slack <= 1e-2
+        ):
+            raise ValueError(
+                f"ExactResolveSettings.bound_slack must be in [0, 0.01] px, got {self.bound_slack!r}"
+            )
+        if not isinstance(self.exact_violations, bool):
+            raise ValueError(
+                f"ExactResolveSettings.exact_violations must be a bool, got {self.exact_violations!r}"
+            )
+        if not isinstance(self.backend_options, Mapping):
+            raise ValueError(
+                f"ExactResolveSettings.backend_options must be a mapping, got {self.backend_options!r}"
+            )
+        import piqp
+
+        kkt = [k for k in piqp.KKTSolver.__members__ if k.startswith("sparse_")]  # SparseSolver's
+        if self.kkt_solver not in kkt:
+            raise ValueError(f"ExactResolveSettings.kkt_solver must be one of {kkt}, got {self.kkt_solver!r}")
+        known = {k for k in dir(piqp.SparseSolver().settings) if not k.startswith("_")}
+        unknown = sorted(set(self.backend_options) - known)
+        if unknown:
+            raise ValueError(
+                f"ExactResolveSettings.backend_options has unknown PIQP settings {unknown}; "
+                f"known: {sorted(known)}"
+            )
+        for name in ("max_iter", "kkt_solver"):
+            if name in self.backend_options:
+                raise ValueError(
+                    f"ExactResolveSettings.backend_options must not set {name!r}; "
+                    f"use ExactResolveSettings.{name}"
+                )
+
+
+class _Structure:
+    """The re-solve QP of one (N, shelf): pattern, coefficient function and index arrays. Built once."""
+
+    def __init__(self, model: BookshelfModel) -> None:
+        self.model, lay = model, model.layout
+        nb = lay.n_bodies
+        # ---- index arrays into x ----
+        self.rot = np.array([[lay.book(b, f) for f in ROTATION_FIELDS] for b in range(nb)])
+        self.pos = np.array([[lay.book(b, "x"), lay.book(b, "y")] for b in range(nb)])
+        self.vert = np.array([[[lay.book(b, f"v{k}x"), lay.book(b, f"v{k}y")] for k in range(1, 5)]
+                              for b in range(nb)])  # fmt: skip
+        self.normal = np.array([[lay.pair(j, "a0"), lay.pair(j, "a1")] for j in range(lay.n_pairs)])
+        self.mode_z = [np.array([lay.z(b, m) for m in lay.modes(b)]) for b in range(nb)]
+        self.pairs = np.array(lay.pairs)
+        # ---- split of x: R, a, z are constants of the QP (w); p, v, b its variables (u) ----
+        fixed = np.concatenate([self.rot.ravel(), self.normal.ravel(), np.arange(lay.z_start, lay.n_vars)])
+        self.fixed = fixed
+        self.free = np.setdiff1d(np.arange(lay.n_vars), fixed)
+        n_u, n_w = len(self.free), len(fixed)
+        u, w, th = ca.SX.sym("u", n_u), ca.SX.sym("w", n_w), ca.SX.sym("theta", model.theta_size)
+        x: list[Any] = [None] * lay.n_vars
+        for k, i in enumerate(self.free):
+            x[i] = u[k]
+        for k, i in enumerate(fixed):
+            x[i] = w[k]
+        # ---- rows A, C, E, F, H–L (B, D are bounds; G holds for one-hot z) ----
+        rows = model.rows(x, th, [f for f in FAMILIES if f not in ("B", "D", "G")])
+        g = ca.vertcat(*[r.expr for r in rows])
+        self.lb, self.ub = np.array([r.lb for r in rows]), np.array([r.ub for r in rows])
+        self.labels = tuple(r.label for r in rows)
+        jac = ca.jacobian(g, u)
+        assert not ca.depends_on(jac, u), "with R, a and z fixed every row is affine in (p, v, b)"
+        self.row_z = np.full(len(rows), -1)  # the mode binary (index into z) relaxing each row
+        for r, c in zip(*ca.jacobian(g, w[n_w - lay.n_binaries :]).sparsity().get_triplet(), strict=True):
+            assert self.row_z[r] < 0, f"row {rows[r].label}: more than one mode binary"
+            self.row_z[r] = c
+        has_u = np.zeros(len(rows), dtype=bool)
+        has_u[jac.sparsity().get_triplet()[0]] = True
+        eq = has_u & (self.lb == self.ub)
+        assert not np.any(eq & (self.row_z >= 0)), "mode rows are one-sided"
+        self.eq_rows, self.ineq_rows = np.nonzero(eq)[0], np.nonzero(has_u & ~eq)[0]
+        self.const_rows = np.nonzero(~has_u)[0]
+        # ---- coefficients: g = J(w, Θ) u + g0(w, Θ); f = ½ uᵀPu + q(Θ)ᵀu + const ----
+        zero = ca.DM.zeros(n_u)
+        jac_eq, jac_in = (ca.jacobian(g[[int(r) for r in idx]], u) for idx in (self.eq_rows, self.ineq_rows))
+        f = model.objective(x, th)
+        hess = ca.hessian(f, u)[0]
+        assert not ca.depends_on(hess, ca.vertcat(w, th)), "f is a fixed convex quadratic in u"
+        self.coefficients = ca.Function(
+            f"exact_resolve_n{model.n_books}",
+            [w, th],
+            [
+                jac_eq.get_nz(False, slice(None)),
+                jac_in.get_nz(False, slice(None)),
+                ca.substitute(g, u, zero),
+                ca.substitute(ca.gradient(f, u), u, zero),
+            ],
+        )
+        self.A_eq, self.G = _csc(jac_eq.sparsity()), _csc(jac_in.sparsity())
+        self.G_row = self.G.indices.copy()  # ineq-block row of each nonzero
+        self.P_upper = sp.triu(sp.csc_matrix(ca.DM(hess).sparse()), format="csc")
+        lbx, ubx = model.bounds()
+        self.x_lb, self.x_ub = lbx[self.free], ubx[self.free]
+
+
+def _csc(sparsity: ca.Sparsity) -> sp.csc_matrix:
+    """A scipy CSC matrix with casadi's pattern (both column-major), its values to be filled in."""
+    colind, row = np.array(sparsity.colind()), np.array(sparsity.row())
+    return sp.csc_matrix((np.zeros(len(row)), row, colind), shape=(sparsity.size1(), sparsity.size2()))
+
+
+class ExactResolver:
+    """``solve(instance, guess, trial) -> SolveResult``: the exact re-solve of a candidate model vector.
+
+    A solver leaf: it builds no other solver. One PIQP object per (N, shelf) is kept and updated in
+    place. An infeasible QP, a PIQP failure or the iteration cap is ``found=False``, never an
+    exception; a guess of the wrong shape or with NaN / inf raises ValueError.
+    """
+
+    def __init__(
+        self, settings: ExactResolveSettings | None = None, model_config: ModelConfig | None = None
+    ) -> None:
+        self.settings = settings or ExactResolveSettings()
+        self.model_config = model_config or ModelConfig()
+        self._structures: dict[tuple, _Structure] = {}
+        self._solvers: dict[tuple, Any] = {}
+
+    def model_for(self, instance: Instance) -> BookshelfModel:
+        """The MIBLP this resolver uses for the instance's N and shelf."""
+        return self._structure(instance).model
+
+    def _structure(self, instance: Instance) -> _Structure:
+        key = shelf_key(instance)
+        if key not in self._structures:
+            self._structures[key] = _Structure(BookshelfModel.for_instance(instance, self.model_config))
+        return self._structures[key]
+
+    # ---- what the candidate fixes ----
+    def fix(self, instance: Instance, guess: np.ndarray) -> dict[str, Any]:
+        """The modes, rotations and normals the re-solve fixes for ``guess`` (also a solve's ``extras``).
+
+        Returns:
+            ``modes`` (mode name per book, stored then in hand), ``z`` (one-hot, layout order),
+            ``theta`` (rad per book), ``clipped`` (books whose θ was moved into its mode's range),
+            ``normals`` (n_pairs, 2) and ``normal_sources`` (per pair: "lean_face",
+            "neighbour_face", "mix", "vertices", "guess", or "default" = (1, 0) when no axis was
+            finite).
+
+        Raises:
+            ValueError: ``guess`` is not a finite vector of the model's length.
+        """
+        st = self._structure(instance)
+        model, lay = st.model, st.model.layout
+        x = model.check_x(guess)
+        z = np.zeros(lay.n_vars)
+        modes, thetas, clipped = [], np.zeros(lay.n_bodies), []
+        raw = np.arctan2(x[st.rot[:, 2]], x[st.rot[:, 0]])
+        for b in range(lay.n_bodies):
+            pick = int(np.argmax(x[st.mode_z[b]]))  # ties: the first in mode order
+            mode = lay.modes(b)[pick]
+            modes.append(mode)
+            z[st.mode_z[b][pick]] = 1.0
+            on_neighbour = (mode == "KL" and b > 0) or (mode == "KR" and b < model.n_books - 1)
+            min_lean = float(np.arctan2(*instance.sizes[b])) if on_neighbour else 0.0
+            thetas[b] = clip_angle(
+                float(raw[b]), *mode_angle_range(mode, model.config.angle_offset, min_lean)
+            )
+            if thetas[b] != raw[b]:
+                clipped.append(b)
+        normals, sources = self._normals(st, instance, x, modes, thetas)
+        return {
+            "modes": tuple(modes),
+            "z": z[lay.z_slice],
+            "theta": thetas,
+            "clipped": tuple(clipped),
+            "normals": normals,
+            "normal_sources": tuple(sources),
+        }
+
+    def _normals(
+        self, st: _Structure, instance: Instance, x: np.ndarray, modes: list[str], thetas: np.ndarray
+    ) -> tuple[np.ndarray, list[str]]:
+        source = self.settings.normals
+        with np.errstate(all="ignore"):  # far-off guesses may overflow: non-finite axes are dropped
+            own_verts = vertices(instance.sizes, np.column_stack([x[st.pos], thetas]))
+            mix = separating_axes(own_verts, st.pairs)
+            if source == "vertices":
+                normals = separating_axes(x[st.vert], st.pairs)
+            elif source == "guess":
+                a = x[st.normal]
+                norm = np.linalg.norm(a, axis=1, keepdims=True)
+                normals = np.where(norm > _MIN_NORM, a / np.maximum(norm, _MIN_NORM), np.nan)
+            else:
+                normals = mix.copy()
+        sources = [source] * len(st.pairs)
+        for j in range(len(st.pairs)):
+            if not np.all(np.isfinite(normals[j])):
+                normals[j], sources[j] = mix[j], "mix"
+            if not np.all(np.isfinite(normals[j])):
+                normals[j], sources[j] = (1.0, 0.0), "default"
+        if self.settings.lean_normals != "none":
+            self._lean_normals(st, modes, thetas, own_verts, normals, sources)
+        return normals, sources
+
+    def _lean_normals(
+        self,
+        st: _Structure,
+        modes: list[str],
+        thetas: np.ndarray,
+        verts: np.ndarray,
+        normals: np.ndarray,
+        sources: list[str],
+    ) -> None:
+        """Set a_j of each lean contact pair, in place, to a face normal R(θ) e_x (left member on ≤)."""
+        lay, last = st.model.layout, st.model.n_books - 1
+        # KL after KR: when two books lean on each other (both rows then need parallel faces), the
+        # lean-left book decides
+        for i, mode in sorted(enumerate(modes[: st.model.n_books]), key=lambda t: t[1] == "KL"):
+            if mode == "KR" and i < last:
+                left, right, other = i, i + 1, i + 1
+            elif mode == "KL" and i > 0:
+                left, right, other = i - 1, i, i - 1
+            else:
+                continue
+            j = lay.pair_of(left, right)
+            own = np.array([np.cos(thetas[i]), np.sin(thetas[i])])
+            normals[j], sources[j] = own, "lean_face"
+            if self.settings.lean_normals == "contact":
+                # K1 / L1 put the left book's v1 and the right book's v4 on the line: at x they lie on
+                # the leaning book's face, or on the neighbour's (x's corner rests on that face)
+                d = verts[left, 0] - verts[right, 3]
+                nb = np.array([np.cos(thetas[other]), np.sin(thetas[other])])
+                if np.all(np.isfinite(d)) and abs(nb @ d) < abs(own @ d) and abs(own @ d) > _CONTACT_TOL:
+                    normals[j], sources[j] = nb, "neighbour_face"
+
+    # ---- the solve ----
+    def solve(self, instance: Instance, guess: np.ndarray, trial: int = 1) -> SolveResult:
+        """Re-solve ``instance`` exactly with the modes, rotations and normals fixed from ``guess``.
+
+        Args:
+            instance: the problem.
+            guess: a model vector x (``model_for(instance).layout.n_vars`` entries, z inside),
+                from any solver or another instance's stored solution.
+            trial: 1-based index of this candidate, copied into the result.
+
+        Returns:
+            A SolveResult; ``x`` is the full model vector (also when not found, if PIQP returned a
+            finite point), ``extras`` holds :meth:`fix`'s record plus ``qp_residual`` and
+            ``last_placement``.
+
+        Raises:
+            ValueError: ``guess`` has the wrong shape or a NaN / inf entry.
+        """
+        start = time.perf_counter()
+        st = self._structure(instance)
+        model, lay = st.model, st.model.layout
+        fixed = self.fix(instance, guess)
+        theta = instance.theta
+        x = np.zeros(lay.n_vars)
+        c, s = np.cos(fixed["theta"]), np.sin(fixed["theta"])
+        x[st.rot] = np.column_stack([c, -s, s, c])
+        x[st.normal] = fixed["normals"]
+        x[lay.z_slice] = fixed["z"]
+        a_eq, a_in, g0, q = (np.asarray(v, dtype=float).ravel() for v in st.coefficients(x[st.fixed], theta))
+        # rows of modes that are off are dropped: kept in PIQP's pattern as 0 ≤ 1 (zero coefficients)
+        active = (st.row_z < 0) | (fixed["z"][np.maximum(st.row_z, 0)] > 0.5)
+        on = active[st.ineq_rows]
+        b_eq = st.lb[st.eq_rows] - g0[st.eq_rows]
+        h_l = np.where(on, st.lb[st.ineq_rows] - g0[st.ineq_rows], -np.inf)
+        h_u = np.where(on, st.ub[st.ineq_rows] - g0[st.ineq_rows], 1.0)
+        A_eq, G = st.A_eq, st.G
+        A_eq.data[:] = a_eq
+        G.data[:] = np.where(on[st.G_row], a_in, 0.0)
+        status, u, solver_time, iters = self._piqp(instance, st, q, A_eq, b_eq, G, h_l, h_u)
+        finite = bool(np.all(np.isfinite(u)))
+        residual = exact = np.inf
+        if finite:
+            x[st.free] = u
+            r = st.const_rows[active[st.const_rows]]
+            rows = max(
+                np.max(np.abs(A_eq @ u - b_eq), initial=0.0),
+                np.max(np.maximum(h_l - G @ u, G @ u - h_u), initial=0.0),
+                np.max(np.maximum(st.lb[r] - g0[r], g0[r] - st.ub[r]), initial=0.0),
+            )
+            bounds = np.max(np.maximum(st.x_lb - u, u - st.x_ub), initial=0.0)
+            residual = float(max(rows, bounds - self.settings.bound_slack))  # the QP's own rows and bounds
+            exact = float(max(rows, bounds))  # the MIBLP's: its rows at x, unwidened bounds
+        found = status == "solved" and residual <= self.settings.feas_tol
+        placement = objective = worst = None
+        violations: dict[str, float] = {}
+        if finite:
+            placement = model.placement(x)
+            objective = float(model.objective(x, theta))
+            worst = exact
+            if self.settings.exact_violations:
+                violations = model.max_violation(x, theta)
+                worst = max(v for k, v in violations.items() if k in FAMILIES)
+        return SolveResult(
+            found,
+            placement if found else None,
+            objective if found else None,
+            status,
+            trials=trial,
+            wall_time=time.perf_counter() - start,
+            solver_time=solver_time,
+            binaries=fixed["z"].astype(np.int8),
+            x=x if finite else None,
+            max_violation=worst,
+            violations=violations,
+            iterations=iters,
+            extras={**fixed, "qp_residual": residual, "last_placement": placement},
+        )
+
+    def _piqp(
+        self,
+        instance: Instance,
+        st: _Structure,
+        q: np.ndarray,
+        A_eq: sp.csc_matrix,
+        b_eq: np.ndarray,
+        G: sp.csc_matrix,
+        h_l: np.ndarray,
+        h_u: np.ndarray,
+    ) -> tuple[str, np.ndarray, float, int]:
+        import piqp
+
+        key = shelf_key(instance)
+        solver = self._solvers.get(key)
+        if solver is None:
+            solver = piqp.SparseSolver()
+            solver.settings.verbose = False
+            solver.settings.compute_timings = True
+            solver.settings.kkt_solver = piqp.KKTSolver.__members__[self.settings.kkt_solver]
+            if self.settings.max_iter is not None:
+                solver.settings.max_iter = self.settings.max_iter
+            for name, value in self.settings.backend_options.items():
+                setattr(solver.settings, name, value)
+            slack = self.settings.bound_slack
+            solver.setup(st.P_upper, q, A_eq, b_eq, G, h_l, h_u, st.x_lb - slack, st.x_ub + slack)
+            self._solvers[key] = solver
+        else:
+            solver.update(c=q, A=A_eq, b=b_eq, G=G, h_l=h_l, h_u=h_u)
+        status = solver.solve()
+        res = solver.result
+        name = str(status).split(".")[-1].lower().replace("piqp_", "")
+        return name, np.array(res.x), float(res.info.run_time), int(res.info.iter)
+
+
+def clip_angle(theta: float, lo: float, hi: float) -> float:
+    """The angle in [lo, hi] nearest to θ or to θ ± π: a rectangle is π-symmetric, so a book at
+    θ = −π/2 is the one at π/2, and the mode decides which of the two its rows need."""
+    best, dist = lo, np.inf
+    for cand in (theta, theta - np.pi, theta + np.pi):
+        clipped = min(max(cand, lo), hi)
+        if abs(clipped - cand) < dist:
+            best, dist = clipped, abs(clipped - cand)
+    return best
+
+
+def mode_angle_range(mode: str, angle_offset: float, min_lean: float = 0.0) -> tuple[float, float]:
+    """θ range (rad) of a mode within [−π/2, π/2], from the rows H–L of :mod:`solvers.model`.
+
+    UP |sin θ| ≤ ε_θ; LL sin θ ≥ 1 − ε_θ; LR sin θ ≤ −1 + ε_θ (H1–J1); KL θ ≥ 0, KR θ ≤ 0 (K3 /
+    L3). ``min_lean`` = atan(W/H) for a book leaning on a neighbour: with R fixed, K2's
+    x_i ≤ v3.x (L2's v2.x ≤ x_i) is exactly tan |θ| ≥ W/H, and an MPCC's cheapest lean sits on
+    that bound. Bounds other than 0 and ±π/2 are pulled inwards by ``_ANGLE_MARGIN`` so the rows
+    hold after rounding instead of failing by 1e-9.
+    """
+    half = np.pi / 2
+    upright = max(float(np.arcsin(angle_offset)) - _ANGLE_MARGIN, 0.0)
+    lying = min(float(np.arcsin(1 - angle_offset)) + _ANGLE_MARGIN, half)
+    lean = min(min_lean + _ANGLE_MARGIN, half) if min_lean > 0 else 0.0
+    ranges = {
+        "UP": (-upright, upright),
+        "LL": (lying, half),
+        "LR": (-half, -lying),
+        "KL": (lean, half),
+        "KR": (-half, -lean),
+    }
+    if mode not in ranges:
+        raise ValueError(f"unknown mode {mode!r}; known: {tuple(ranges)}")
+    return ranges[mode]
+
+
+def separating_axes(verts: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Unit normal a per pair (l, r) with the largest gap min aᵀv_r − max aᵀv_l over edge normals.
+
+    The vectorised :func:`solvers.guesses.separating_line` (the same candidates in the same order:
+    l's edge normals, their negatives, then r's): the gap is positive iff the convex polygons are
+    disjoint, and overlapping ones get the axis of least penetration. Edges shorter than 1e-9 and
+    non-finite gaps are skipped; a pair with no candidate left gets NaN.
+
+    Args:
+        verts: (B, 4, 2) polygon corners per book.
+        pairs: (P, 2) book indices (left, right).
+
+    Returns:
+        (P, 2) normals.
+    """
+    left, right = verts[pairs[:, 0]], verts[pairs[:, 1]]  # (P, 4, 2)
+    cands, valid = [], []
+    for poly in (left, right):
+        edges = np.roll(poly, -1, axis=1) - poly
+        normal = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+        length = np.linalg.norm(normal, axis=-1, keepdims=True)
+        ok = length[..., 0] > _MIN_NORM
+        normal = normal / np.where(ok[..., None], length, 1.0)
+        cands += [normal, -normal]
+        valid += [ok, ok]
+    axes, ok = np.concatenate(cands, axis=1), np.concatenate(valid, axis=1)  # (P, 16, 2), (P, 16)
+    lo_right = np.einsum("pkd,pad->pka", right, axes).min(axis=1)
+    hi_left = np.einsum("pkd,pad->pka", left, axes).max(axis=1)
+    gap = np.where(ok & np.isfinite(lo_right - hi_left), lo_right - hi_left, -np.inf)
+    out = axes[np.arange(len(pairs)), np.argmax(gap, axis=1)].copy()
+    out[~np.isfinite(gap.max(axis=1))] = np.nan
+    return out
