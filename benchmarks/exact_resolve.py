@@ -37,7 +37,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bookshelf_env import Instance, sample_instance, verify  # noqa: E402
 from solvers.exact import ExactResolver, ExactResolveSettings  # noqa: E402
-from solvers.miqp import BinaryLayout  # noqa: E402
 from solvers.mpcc import MPCCSolver  # noqa: E402
 from solvers.pinned_qp import PinnedQP  # noqa: E402
 
@@ -57,7 +56,7 @@ def candidates(n: int, library: int = 0) -> tuple[list[Instance], dict[str, list
     insts = [sample_instance(np.random.default_rng(1_000_000 + i)) for i in range(n)]
     mpcc, qp = MPCCSolver(), PinnedQP()
     solved = [mpcc.solve(inst, "manual") for inst in insts]
-    bl = BinaryLayout(mpcc.model_for(insts[0]))
+    bl = qp.binary_layout(insts[0])  # the 130-bit layout
     sources: dict[str, list[Candidate]] = {"own_mpcc": [], "pinned_qp": [], "neighbour_mpcc": []}
     mpcc_ok = qp_ok = 0
     for i, (inst, r) in enumerate(zip(insts, solved, strict=True)):

@@ -6,7 +6,6 @@ import pytest
 from bookshelf_env import sample_instance, verify
 from solvers.exact import ExactResolver, ExactResolveSettings, clip_angle, mode_angle_range
 from solvers.guesses import guess_from_placement
-from solvers.miqp import BinaryLayout
 from solvers.model import BookshelfModel
 from solvers.mpcc import MPCCSolver
 from solvers.pinned_qp import PinnedQP
@@ -45,7 +44,7 @@ def test_own_mpcc_solution_resolves_to_a_verified_placement_no_worse_than_the_mp
 
 def test_pinned_qp_point_on_own_binaries_is_repaired_into_verified_placements(solved):
     qp, resolver = PinnedQP(), ExactResolver()
-    bl = BinaryLayout(resolver.model_for(solved[0][0]))
+    bl = qp.binary_layout(solved[0][0])  # the 130-bit layout (solvers.miqp.BinaryLayout)
     raw_ok = fixed_ok = n = 0
     for inst, mpcc in solved:
         p = qp.solve(inst, bl.encode(mpcc.x))
