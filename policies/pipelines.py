@@ -197,6 +197,74 @@ def bc_direct(*, n_books: int, data: Any = None, learner: Any) -> SolverPolicy:
     return SolverPolicy(ReadoutSolver(), proposer=learner, k=1, shelf=shelf_for(n_books))
 
 
+# ---- the verified routes (ours): exact re-solve, verify each candidate, constructive fallback ----
+def _exact(max_iter: int | None = 30) -> Any:
+    from solvers.exact import ExactResolver, ExactResolveSettings
+
+    # a cap of 30 PIQP iterations: feasible re-solves converge in <= 22, so the cap only bounds the
+    # time an infeasible candidate costs (benchmarks/exact_resolve.py)
+    return ExactResolver(ExactResolveSettings(max_iter=max_iter))
+
+
+def _constructive() -> Any:
+    from solvers.constructive import ConstructiveSolver
+
+    return ConstructiveSolver()
+
+
+def knn_exact(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 20, fallback: bool = True
+) -> SolverPolicy:
+    """The neighbours' stored solutions, each re-solved exactly (its modes, rotations, normals kept)."""
+    return SolverPolicy(
+        _exact(),
+        proposer=learner,
+        k=k,
+        shelf=shelf_for(n_books),
+        fallback=_constructive() if fallback else None,
+    )
+
+
+def miqp_exact(
+    *,
+    n_books: int,
+    data: Any = None,
+    learner: Any,
+    k: int = 10,
+    pinned: tuple[str, ...] = ("modes", "theta", "a"),
+    fallback: bool = True,
+) -> SolverPolicy:
+    """A binary-vector learner's top k → pinned QP (``pinned`` groups; the vertex cells free) →
+    exact re-solve from its point (knn_miqp_exact, coco_miqp_exact: the paper's route, repaired)."""
+    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
+
+    solver = Chained(PinnedQP(PinnedQPSettings(pinned=tuple(pinned))), _exact())
+    return SolverPolicy(
+        solver,
+        proposer=learner,
+        k=k,
+        shelf=shelf_for(n_books),
+        fallback=_constructive() if fallback else None,
+    )
+
+
+def miqp_full_exact(
+    *, n_books: int, data: Any = None, learner: Any = None, time_limit: float = 60.0
+) -> SolverPolicy:
+    """The full MIQP (MPCC start), then the exact re-solve from its McCormick point."""
+    from solvers.miqp import MIQPSettings, MIQPSolver
+    from solvers.pinned_qp import PinnedQP
+
+    started = StartedMIQP(MIQPSolver(MIQPSettings(time_limit=time_limit)), PinnedQP(), _mpcc())
+    return SolverPolicy(Chained(started, _exact()), guess="manual", shelf=shelf_for(n_books))
+
+
+def coco_exact_learner() -> Any:
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    return CoCoProposer(CoCoConfig(hidden=1000, strategy="modes_theta_a"))
+
+
 _HERE = "policies.pipelines"
 
 
@@ -243,6 +311,17 @@ BUILTINS: list[dict[str, Any]] = [
            learner="coco_learner", solver="pinned QP", cache="coco"),
     _entry("coco_miqp_small", "miqp_from_learner", "CoCo with 1000 hidden units, top 10, pinned QP (ours)",
            learner="coco_small_learner", solver="pinned QP", cache="coco_small"),
+    _entry("knn_exact", "knn_exact",
+           "KNN's top 20 stored solutions re-solved exactly, verified, constructive fallback last (ours)",
+           learner="knn_learner_x", solver="PIQP"),
+    _entry("knn_miqp_exact", "miqp_exact",
+           "KNN's top 10 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",
+           learner="knn_learner_binaries", solver="PIQP"),
+    _entry("coco_miqp_exact", "miqp_exact",
+           "CoCo over modes+θ+a (1000 units), top 10 → pinned QP → exact re-solve → fallback (ours)",
+           learner="coco_exact_learner", solver="PIQP", cache="coco_exact"),
+    _entry("miqp_full_exact", "miqp_full_exact", "miqp_full, then the exact re-solve from its point (ours)",
+           solver="SCIP+PIQP", needs_before_scene=True),
 ]  # fmt: skip
 
 BUILTINS = [{**entry, **TABLE_I.get(entry["name"], {})} for entry in BUILTINS]

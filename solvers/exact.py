@@ -2,7 +2,7 @@
 
 Given an instance and any candidate model vector x (the pinned QP's point, the full MIQP's, an
 MPCC solution, or a KNN neighbour's stored solution of another instance), following
-/work/shared/design/verified-route.md ("The exact re-solve"):
+shared/design/verified-route.md ("The exact re-solve"):
 
 - modes: the largest z of each book (x's rounding when z is near one-hot);
 - rotations: θ_b = atan2(r10, r00) (or θ_b ± π, the same rectangle) clipped into its mode's range

@@ -188,3 +188,60 @@ def test_solver_policy_counts_candidates_and_the_papers_claim():
     result = SolverPolicy(Scripted(), proposer=Three(), k=3).solve(inst)
     assert result.trials == 3 and not result.found  # the last candidate is returned
     assert result.extras["any_claimed"]  # but the first one's solver claimed success
+
+
+@pytest.fixture(scope="module")
+def library():
+    """MPCC labels of 30 training seeds: Θ, x and the 130-bit vectors of the solved ones."""
+    from learners.base import ArrayData
+    from solvers.mpcc import MPCCSolver
+    from solvers.pinned_qp import PinnedQP
+
+    mpcc, qp = MPCCSolver(), PinnedQP()
+    theta, xs, bits = [], [], []
+    for seed in range(30):
+        inst = sample_instance(np.random.default_rng(seed))
+        r = mpcc.solve(inst, "manual")
+        if r.placement is not None and verify(inst, r.placement).success:
+            theta.append(inst.theta)
+            xs.append(r.x)
+            bits.append(qp.binary_layout(inst).encode(r.x))
+    return ArrayData(np.array(theta), x=np.array(xs), binaries=np.array(bits))
+
+
+@pytest.mark.parametrize("name", ["knn_exact", "knn_miqp_exact"])
+def test_the_exact_routes_end_in_verified_placements(name, library):
+    """Learner → (pinned QP →) exact re-solve: success without the fallback on most, with it on all."""
+    tests = [sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i)) for i in range(8)]
+    bare = make_policy(name, data=library, fallback=False)
+    with_fallback = make_policy(name, data=library)
+    bare_ok = 0
+    for inst in tests:
+        r = bare.solve(inst)
+        bare_ok += r.placement is not None and verify(inst, r.placement).success
+        f = with_fallback.solve(inst)
+        assert verify(inst, f.placement).success
+        assert f.extras["fallback_used"] == (f.trials > with_fallback.k or f.status in ("gap", "all upright"))
+    assert bare_ok >= 6  # the re-solved candidates themselves verify, not just the fallback
+
+
+def test_the_pinned_qp_then_exact_resolve_chain_verifies_on_seeded_instances(library):
+    """No fallback, no learner: each instance's own verified label's bits → pinned QP (cells free) →
+    exact re-solve → verify."""
+    from policies.pipelines import Chained
+    from solvers.exact import ExactResolver
+    from solvers.mpcc import MPCCSolver
+    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
+
+    chain = Chained(PinnedQP(PinnedQPSettings(pinned=("modes", "theta", "a"))), ExactResolver())
+    mpcc, layout = MPCCSolver(), PinnedQP().binary_layout(sample_instance(np.random.default_rng(0)))
+    verified = tried = 0
+    for i in range(12):
+        inst = sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i))
+        label = mpcc.solve(inst, "manual")
+        if label.placement is None or not verify(inst, label.placement).success:
+            continue
+        tried += 1
+        r = chain.solve(inst, layout.encode(label.x))
+        verified += r.found and verify(inst, r.placement).success
+    assert tried >= 6 and verified >= tried - 1
