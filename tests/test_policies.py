@@ -221,7 +221,8 @@ def test_the_exact_routes_end_in_verified_placements(name, library):
         bare_ok += r.placement is not None and verify(inst, r.placement).success
         f = with_fallback.solve(inst)
         assert verify(inst, f.placement).success
-        assert f.extras["fallback_used"] == (f.trials > with_fallback.k or f.status in ("gap", "all upright"))
+        if f.extras["fallback_used"]:  # then the answer is the constructive placement's
+            assert f.status in ("gap", "all upright")
     assert bare_ok >= 6  # the re-solved candidates themselves verify, not just the fallback
 
 
