@@ -213,15 +213,20 @@ def _constructive() -> Any:
 
 
 def knn_exact(
-    *, n_books: int, data: Any = None, learner: Any, k: int = 20, fallback: bool = True
+    *, n_books: int, data: Any = None, learner: Any, k: int = 20, rank_first: int = 3, fallback: bool = True
 ) -> SolverPolicy:
-    """The neighbours' stored solutions, each re-solved exactly (its modes, rotations, normals kept)."""
+    """The neighbours' stored solutions, each re-solved exactly (its modes, rotations, normals kept).
+
+    The first ``rank_first`` re-solves are verified cheapest first: at 3, the mean cost falls by
+    about a third for about 1.5 ms more per query (BENCHMARKS.md, "The verified route").
+    """
     return SolverPolicy(
         _exact(),
         proposer=learner,
         k=k,
         shelf=shelf_for(n_books),
         fallback=_constructive() if fallback else None,
+        rank_first=rank_first,
     )
 
 
@@ -230,12 +235,13 @@ def miqp_exact(
     n_books: int,
     data: Any = None,
     learner: Any,
-    k: int = 10,
+    k: int = 20,
     pinned: tuple[str, ...] = ("modes", "theta", "a"),
     fallback: bool = True,
 ) -> SolverPolicy:
     """A binary-vector learner's top k → pinned QP (``pinned`` groups; the vertex cells free) →
-    exact re-solve from its point (knn_miqp_exact, coco_miqp_exact: the paper's route, repaired)."""
+    exact re-solve from its point (knn_miqp_exact, coco_miqp_exact: the paper's route, repaired).
+    Top 20 rather than the paper's 10: more candidates only cost time where the first ones fail."""
     from solvers.pinned_qp import PinnedQP, PinnedQPSettings
 
     solver = Chained(PinnedQP(PinnedQPSettings(pinned=tuple(pinned))), _exact())
@@ -312,13 +318,13 @@ BUILTINS: list[dict[str, Any]] = [
     _entry("coco_miqp_small", "miqp_from_learner", "CoCo with 1000 hidden units, top 10, pinned QP (ours)",
            learner="coco_small_learner", solver="pinned QP", cache="coco_small"),
     _entry("knn_exact", "knn_exact",
-           "KNN's top 20 stored solutions re-solved exactly, verified, constructive fallback last (ours)",
+           "KNN's top 20 stored solutions re-solved exactly, cheapest of the first 3 verified, fallback (ours)",
            learner="knn_learner_x", solver="PIQP"),
     _entry("knn_miqp_exact", "miqp_exact",
-           "KNN's top 10 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",
+           "KNN's top 20 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",
            learner="knn_learner_binaries", solver="PIQP"),
     _entry("coco_miqp_exact", "miqp_exact",
-           "CoCo over modes+θ+a (1000 units), top 10 → pinned QP → exact re-solve → fallback (ours)",
+           "CoCo over modes+θ+a (1000 units), top 20 → pinned QP → exact re-solve → fallback (ours)",
            learner="coco_exact_learner", solver="PIQP", cache="coco_exact"),
     _entry("miqp_full_exact", "miqp_full_exact", "miqp_full, then the exact re-solve from its point (ours)",
            solver="SCIP+PIQP", needs_before_scene=True),

@@ -48,6 +48,10 @@ class SolverPolicy:
             ``bookshelf_env.verify`` accepts; ``"solver"`` at the first the solver calls found
             (the paper's rule). Either way the wall time covers the proposal, every solve and
             every verification up to the stop.
+        rank_first: solve the first ``rank_first`` candidates before judging any, then take them in
+            order of their objective (found ones first, cheapest first), so the cheapest accepted
+            one of them wins; later candidates are tried one at a time as usual. 1 (default) is
+            plain rank order. ``trials`` then counts every candidate solved.
         fallback: an optional last resort, a solver called as ``fallback.solve(instance, None,
             trial)`` when no candidate was accepted (e.g. the constructive placement, which
             succeeds on every generated instance). Its use is counted as a trial and reported in
@@ -63,7 +67,10 @@ class SolverPolicy:
         shelf: Shelf | None = None,
         stop_on: str = "verify",
         fallback: Solver | None = None,
+        rank_first: int = 1,
     ) -> None:
+        if not isinstance(rank_first, int) or rank_first < 1:
+            raise ValueError(f"SolverPolicy.rank_first must be an int >= 1, got {rank_first!r}")
         if not isinstance(k, int) or k < 1:
             raise ValueError(f"SolverPolicy.k must be an int >= 1, got {k!r}")
         if stop_on not in ("verify", "solver"):
@@ -71,7 +78,7 @@ class SolverPolicy:
         self.stop_on = stop_on
         self.solver, self.guess, self.proposer, self.k = solver, guess, proposer, k
         self.shelf = shelf or Shelf()
-        self.fallback = fallback
+        self.fallback, self.rank_first = fallback, rank_first
         self.last_result: SolveResult | None = None
 
     @property
@@ -103,13 +110,27 @@ class SolverPolicy:
         result: SolveResult | None = None
         candidates = self._candidates(instance)
         accepted = False
-        for trial, guess in enumerate(candidates, start=1):
-            result = self.solver.solve(instance, guess, trial=trial)
-            solver_time += result.solver_time
-            claimed = claimed or result.found
+        head = min(self.rank_first, len(candidates))
+        solved: list[SolveResult] = []
+        for trial, guess in enumerate(candidates[:head], start=1):
+            solved.append(self.solver.solve(instance, guess, trial=trial))
+        solver_time += sum(r.solver_time for r in solved)
+        claimed = any(r.found for r in solved)
+        if head > 1:  # cheapest found first; a stable sort keeps rank order among equals
+            solved.sort(key=lambda r: (not r.found, r.objective if r.objective is not None else np.inf))
+        pending = iter(candidates[head:])
+        n_done = head
+        for i in range(len(candidates)):
+            if i < head:
+                result = replace(solved[i], trials=head)
+            else:
+                n_done += 1
+                result = self.solver.solve(instance, next(pending), trial=n_done)
+                solver_time += result.solver_time
+                claimed = claimed or result.found
             if self.stop_on == "solver":
                 accepted = result.found
-            elif trial == len(candidates) and self.fallback is None:
+            elif i == len(candidates) - 1 and self.fallback is None:
                 break  # the last candidate is returned whatever verify says: no need to ask it
             else:
                 accepted = result.placement is not None and verify(instance, result.placement).success
@@ -117,7 +138,7 @@ class SolverPolicy:
                 break
         fallback_used = False
         if not accepted and self.fallback is not None:
-            result = self.fallback.solve(instance, None, trial=len(candidates) + 1)
+            result = self.fallback.solve(instance, None, trial=n_done + 1)
             solver_time += result.solver_time
             fallback_used = True
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash

@@ -246,3 +246,23 @@ def test_the_pinned_qp_then_exact_resolve_chain_verifies_on_seeded_instances(lib
         r = chain.solve(inst, layout.encode(label.x))
         verified += r.found and verify(inst, r.placement).success
     assert tried >= 6 and verified >= tried - 1
+
+
+def test_rank_first_verifies_the_cheapest_of_the_first_candidates_first():
+    class Scripted:  # candidate = (objective, verifies?)
+        def solve(self, instance, guess, trial=1):
+            objective, good = guess
+            placement = instance.before_placement if good else np.zeros((instance.n_books + 1, 3))
+            return SolveResult(True, placement, objective, "ok", trials=trial, x=np.array([objective]))
+
+    class Four:
+        def propose(self, theta, k):
+            return [(-5.0, True), (-9.0, True), (-7.0, False), (-100.0, True)][:k]
+
+    inst = sample_instance(np.random.default_rng(0))
+    plain = SolverPolicy(Scripted(), proposer=Four(), k=4).solve(inst)
+    ranked = SolverPolicy(Scripted(), proposer=Four(), k=4, rank_first=3).solve(inst)
+    assert plain.objective == -5.0 and plain.trials == 1  # rank order: the first that verifies
+    assert ranked.objective == -9.0 and ranked.trials == 3  # the cheapest verified of the first 3
+    with pytest.raises(ValueError, match="rank_first"):
+        SolverPolicy(Scripted(), rank_first=0)
