@@ -185,7 +185,7 @@ def export_dataset(
         ValueError: the env's instance for a seed does not match the stored Θ (the dataset was
             made with another generator), or nothing is left to export.
     """
-    from bookshelf_env import Shelf
+    from bookshelf_env import shelf_for
     from bookshelf_env.env import placement_to_action
     from learners.dataset import load
 
@@ -198,7 +198,7 @@ def export_dataset(
     if len(rows) == 0:
         raise ValueError(f"{directory} has no rows to export (only_success={only_success})")
     spec = data.meta["spec"]
-    shelf = Shelf()
+    shelf = shelf_for(spec["n_books"])  # the env's shelf for this N: actions are scaled by it
     order = iter(rows)  # export_rollouts plays the seeds in this order
 
     def act(obs: np.ndarray, instance: Any) -> np.ndarray:

@@ -318,7 +318,7 @@ BUILTINS: list[dict[str, Any]] = [
     _entry("coco_miqp_small", "miqp_from_learner", "CoCo with 1000 hidden units, top 10, pinned QP (ours)",
            learner="coco_small_learner", solver="pinned QP", cache="coco_small"),
     _entry("knn_exact", "knn_exact",
-           "KNN's top 20 stored solutions re-solved exactly, cheapest of the first 3 verified, fallback (ours)",
+           "KNN's top 20 stored solutions re-solved exactly, cheapest of first 3 verified, fallback (ours)",
            learner="knn_learner_x", solver="PIQP"),
     _entry("knn_miqp_exact", "miqp_exact",
            "KNN's top 20 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",

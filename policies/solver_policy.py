@@ -20,6 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from bookshelf_env.generator import shelf_for
 from bookshelf_env.geometry import Shelf, n_books_from_theta
 from bookshelf_env.instance import Instance
 from learners.base import Proposer
@@ -43,7 +44,8 @@ class SolverPolicy:
             ``"zero"`` and ``"theta"`` need Θ only.
         proposer: optional warm-start proposer; its top ``k`` candidates are tried in order.
         k: number of candidates to ask the proposer for.
-        shelf: the shelf an observation refers to (Θ does not carry it); default 176 × 110 px.
+        shelf: the shelf an observation refers to (Θ does not carry it); default: the env's shelf
+            for the observation's N (``bookshelf_env.shelf_for``, 176 × 110 px for N = 3).
         stop_on: ``"verify"`` (default) stops at the first candidate whose placement
             ``bookshelf_env.verify`` accepts; ``"solver"`` at the first the solver calls found
             (the paper's rule). Either way the wall time covers the proposal, every solve and
@@ -77,7 +79,7 @@ class SolverPolicy:
             raise ValueError(f"SolverPolicy.stop_on must be 'verify' or 'solver', got {stop_on!r}")
         self.stop_on = stop_on
         self.solver, self.guess, self.proposer, self.k = solver, guess, proposer, k
-        self.shelf = shelf or Shelf()
+        self.shelf = shelf  # None: the default shelf of each observation's N (bookshelf_env.shelf_for)
         self.fallback, self.rank_first = fallback, rank_first
         self.last_result: SolveResult | None = None
 
@@ -183,7 +185,8 @@ class SolverPolicy:
                     "information not in the observation): call predict(obs, instance=info['instance']) "
                     "or use a policy that needs Θ only (e.g. make_policy('mpcc_constructive'))"
                 )
-            instances = [Instance.from_theta(t, self.shelf) for t in rows]
+            shelf = self.shelf or shelf_for(n_books_from_theta(rows.shape[1]))
+            instances = [Instance.from_theta(t, shelf) for t in rows]
         else:
             instances = [instance] if isinstance(instance, Instance) else list(instance)
             if len(instances) != len(rows):

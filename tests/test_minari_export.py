@@ -45,9 +45,11 @@ def test_rollouts_load_back_equal_to_the_env_and_the_actor(tmp_path):
     assert ds.recover_environment().spec.id == "BookPlace-v0"
 
 
-def test_stored_labels_replay_with_the_verdicts_they_were_stored_with(tmp_path):
+@pytest.mark.parametrize("n_books", [3, 2, 5])
+def test_stored_labels_replay_with_the_verdicts_they_were_stored_with(tmp_path, n_books):
+    """At every N the actions are scaled by that N's shelf, so the env's verdicts are the stored ones."""
     data_dir = tmp_path / "data"
-    generate(GenerationConfig(n=4, shard_size=2, jobs=1, progress=False), data_dir)
+    generate(GenerationConfig(n=4, n_books=n_books, shard_size=2, jobs=1, progress=False), data_dir)
     rows = load(data_dir)
     export_dataset(data_dir, "test/labels-v0", data_path=tmp_path / "minari", progress=False)
     ds = load_dataset("test/labels-v0", data_path=tmp_path / "minari")

@@ -266,3 +266,20 @@ def test_rank_first_verifies_the_cheapest_of_the_first_candidates_first():
     assert ranked.objective == -9.0 and ranked.trials == 3  # the cheapest verified of the first 3
     with pytest.raises(ValueError, match="rank_first"):
         SolverPolicy(Scripted(), rank_first=0)
+
+
+@pytest.mark.parametrize("n", [2, 5])
+def test_predict_from_theta_alone_derives_the_shelf_from_n(n):
+    """A SolverPolicy built without a shelf rebuilds each observation on the env's shelf for its N."""
+    from bookshelf_env import GeneratorConfig
+    from solvers.constructive import ConstructiveProposer
+    from solvers.mpcc import MPCCSolver
+
+    inst = sample_instance(np.random.default_rng(TEST_SEED_OFFSET + 3), GeneratorConfig(n_books=n))
+    policy = SolverPolicy(MPCCSolver(), proposer=ConstructiveProposer(inst.shelf), k=1)
+    action, _ = policy.predict(inst.theta)
+    from bookshelf_env import action_to_placement
+
+    placement = action_to_placement(action, inst.shelf, n)
+    reference = policy.solve(inst)
+    np.testing.assert_allclose(placement, np.clip(reference.placement, -1e9, 1e9), atol=1e-6)
