@@ -22,7 +22,15 @@ from typing import Any
 import numpy as np
 
 from bookshelf_env.geometry import n_books_from_theta
-from learners.base import ArtifactMeta, check_theta, load_artifact, save_artifact, training_arrays
+from learners.base import (
+    ArtifactError,
+    ArtifactMeta,
+    check_theta,
+    config_from,
+    load_artifact,
+    save_artifact,
+    training_arrays,
+)
 from learners.coco import _torch
 
 
@@ -164,6 +172,8 @@ class BCProposer:
         return [c * self.stats_["x_std"] + self.stats_["x_mean"] for c in cands[:k]]
 
     def save(self, path: Path) -> None:
+        """Standardisation statistics and every member's weights as arrays (``net<m>.<parameter>``),
+        the training history in meta.json (:func:`save_artifact`)."""
         self._check_fitted()
         meta = ArtifactMeta(
             self.name,
@@ -171,29 +181,31 @@ class BCProposer:
             n_books_from_theta(len(self.stats_["theta_mean"])),
             self.data_size_,
             settings={**asdict(self.config), "hidden": list(self.config.hidden)},
+            state={"history": self.history_},
         )
-        state = {
-            "stats": self.stats_,
-            "history": self.history_,
-            "nets": [{k: v.numpy() for k, v in net.state_dict().items()} for net in self.nets_],
-        }
-        save_artifact(path, meta, state)
+        arrays = dict(self.stats_)
+        for m, net in enumerate(self.nets_):
+            arrays.update({f"net{m}.{k}": v.numpy() for k, v in net.state_dict().items()})
+        save_artifact(path, meta, arrays)
 
     @classmethod
     def load(cls, path: Path, n_books: int | None = None) -> BCProposer:
+        """A proposer saved by :meth:`save`, its torch members rebuilt from the stored arrays."""
         torch = _torch()
-        meta, state = load_artifact(path, cls.name, n_books)
-        settings = {**meta.settings, "hidden": tuple(meta.settings["hidden"])}
-        proposer = cls(BCConfig(**settings))
-        proposer.stats_, proposer.history_, proposer.data_size_ = (
-            state["stats"],
-            state["history"],
-            meta.data_size,
-        )
+        meta, arrays = load_artifact(path, cls.name, n_books)
+        hidden = meta.settings.get("hidden")  # a JSON list; the config holds a tuple
+        settings = {**meta.settings, "hidden": tuple(hidden) if isinstance(hidden, list) else hidden}
+        proposer = cls(config_from(BCConfig, settings, path))
+        proposer.stats_ = {k: arrays[k] for k in ("theta_mean", "theta_std", "x_mean", "x_std")}
+        proposer.history_, proposer.data_size_ = meta.state.get("history", []), meta.data_size
         n_in, n_out = len(proposer.stats_["theta_mean"]), len(proposer.stats_["x_mean"])
-        for weights in state["nets"]:
+        for m in range(proposer.config.ensemble):
             net = _mlp(n_in, proposer.config.hidden, n_out)
-            net.load_state_dict({k: torch.as_tensor(v) for k, v in weights.items()})
+            names = net.state_dict().keys()
+            try:
+                net.load_state_dict({k: torch.as_tensor(arrays[f"net{m}.{k}"]) for k in names})
+            except RuntimeError as e:  # weights of other shapes than the settings say
+                raise ArtifactError(f"{arrays.file} does not match its settings: {e}") from e
             net.eval()
             proposer.nets_.append(net)
         return proposer

@@ -27,8 +27,10 @@ import numpy as np
 
 from bookshelf_env.geometry import n_books_from_theta
 from learners.base import (
+    ArtifactError,
     ArtifactMeta,
     check_theta,
+    config_from,
     load_artifact,
     save_artifact,
     smallest_k,
@@ -290,6 +292,8 @@ class CoCoProposer:
         return self
 
     def save(self, path: Path) -> None:
+        """Strategies, standardisation and the network's weights (``net.<parameter>``) as arrays, the
+        training history in meta.json (:func:`save_artifact`)."""
         self._check_fitted()
         meta = ArtifactMeta(
             self.name,
@@ -297,27 +301,29 @@ class CoCoProposer:
             n_books_from_theta(len(self.mean_)),
             self.data_size_,
             settings=asdict(self.config),
+            state={"history": self.history_},
         )
-        state = {
-            "strategies": self.strategies_,
-            "mean": self.mean_,
-            "std": self.std_,
-            "net": {k: v.numpy() for k, v in self.net_.state_dict().items()},
-            "history": self.history_,
-        }
-        save_artifact(path, meta, state)
+        arrays = {"strategies": self.strategies_, "mean": self.mean_, "std": self.std_}
+        arrays.update({f"net.{k}": v.numpy() for k, v in self.net_.state_dict().items()})
+        save_artifact(path, meta, arrays)
 
     @classmethod
     def load(cls, path: Path, n_books: int | None = None) -> CoCoProposer:
+        """A proposer saved by :meth:`save`, its torch network rebuilt from the stored arrays."""
         torch = _torch()
-        meta, state = load_artifact(path, cls.name, n_books)
-        proposer = cls(CoCoConfig(**meta.settings))
-        proposer.strategies_, proposer.mean_, proposer.std_ = state["strategies"], state["mean"], state["std"]
+        meta, arrays = load_artifact(path, cls.name, n_books)
+        proposer = cls(config_from(CoCoConfig, meta.settings, path))
+        proposer.strategies_ = arrays["strategies"]
+        proposer.mean_, proposer.std_ = arrays["mean"], arrays["std"]
         net = _network(
             len(proposer.mean_), proposer.config.hidden, len(proposer.strategies_), proposer.config.dropout
         )
-        net.load_state_dict({k: torch.as_tensor(v) for k, v in state["net"].items()})
+        try:
+            net.load_state_dict({k: torch.as_tensor(arrays[f"net.{k}"]) for k in net.state_dict()})
+        except RuntimeError as e:  # weights of other shapes than the settings say
+            raise ArtifactError(f"{arrays.file} does not match its settings: {e}") from e
         net.eval()
-        proposer.net_, proposer.history_, proposer.data_size_ = net, state["history"], meta.data_size
+        proposer.net_, proposer.data_size_ = net, meta.data_size
+        proposer.history_ = meta.state.get("history", [])
         proposer._cache_weights()
         return proposer

@@ -24,6 +24,7 @@ from bookshelf_env.geometry import n_books_from_theta
 from learners.base import (
     ArtifactMeta,
     check_theta,
+    config_from,
     load_artifact,
     save_artifact,
     smallest_k,
@@ -130,6 +131,7 @@ class KNNProposer:
         return len(self.library_)
 
     def save(self, path: Path) -> None:
+        """The library, its scale and targets as arrays in folder ``path`` (:func:`save_artifact`)."""
         self._check_fitted()
         meta = ArtifactMeta(
             self.name,
@@ -146,9 +148,10 @@ class KNNProposer:
 
     @classmethod
     def load(cls, path: Path, n_books: int | None = None) -> KNNProposer:
-        meta, state = load_artifact(path, cls.name, n_books)
-        proposer = cls(KNNConfig(**meta.settings))
-        proposer.scale_ = state["scale"]
-        proposer._index(state["theta"] / state["scale"])
-        proposer.targets_ = state["targets"]
+        """A proposer saved by :meth:`save`; refuses another learner, N or an old or damaged artifact."""
+        meta, arrays = load_artifact(path, cls.name, n_books)
+        proposer = cls(config_from(KNNConfig, meta.settings, path))
+        proposer.scale_ = arrays["scale"]
+        proposer._index(arrays["theta"] / arrays["scale"])
+        proposer.targets_ = arrays["targets"]
         return proposer
