@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import os
+import pickle
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -109,13 +110,43 @@ def _fingerprint(theta: np.ndarray, labels: np.ndarray, config: CoCoConfig) -> s
     return h.hexdigest()
 
 
+CHECKPOINT_KEYS = frozenset(
+    ("fingerprint", "net", "opt", "gen", "rng", "best_loss", "best_state", "stale", "history", "epoch")
+)
+
+
 def _save_checkpoint(path: str | Path, **state: Any) -> None:
+    """The training state to ``path``, atomically: tensors, state dicts, numbers, strings and lists of
+    dicts only, what ``torch.load(..., weights_only=True)`` reads back (no arbitrary objects)."""
     torch = _torch()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
     os.replace(tmp, path)
+
+
+def _load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """A checkpoint written by :func:`_save_checkpoint`, read with ``weights_only=True`` (runs no code).
+
+    Raises:
+        ArtifactError: not a checkpoint this code wrote (a pickle payload, a damaged file, other keys).
+    """
+    torch = _torch()
+    hint = "delete it to start the fit afresh"
+    try:
+        saved = torch.load(path, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as e:
+        lines = str(e).splitlines() or [type(e).__name__]
+        reason = next((line for line in lines if "Unsupported global" in line), lines[0])
+        reason = reason.split(". Please use")[0].strip()  # torch's advice to allowlist: not for crafted files
+        raise ArtifactError(
+            f"{path} is not a CoCo checkpoint that can be read safely: torch.load(weights_only=True) refused "
+            f"it ({reason}); {hint}"
+        ) from e
+    if not isinstance(saved, dict) or set(saved) != CHECKPOINT_KEYS:
+        raise ArtifactError(f"{path} does not hold the entries of a CoCo checkpoint; {hint}")
+    return saved
 
 
 def _network(n_in: int, hidden: int, n_out: int, dropout: float):
@@ -186,9 +217,9 @@ class CoCoProposer:
         self.history_ = []
         fingerprint = _fingerprint(theta, labels, cfg)
         if checkpoint is not None and Path(checkpoint).exists():
-            saved = torch.load(checkpoint, weights_only=False)
+            saved = _load_checkpoint(checkpoint)
             if saved["fingerprint"] != fingerprint:
-                raise ValueError(
+                raise ArtifactError(
                     f"{checkpoint} is a CoCo checkpoint for other data or settings; delete it or "
                     "pass another path"
                 )
