@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import os
+import pickle
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -27,8 +28,10 @@ import numpy as np
 
 from bookshelf_env.geometry import n_books_from_theta
 from learners.base import (
+    ArtifactError,
     ArtifactMeta,
     check_theta,
+    config_from,
     load_artifact,
     save_artifact,
     smallest_k,
@@ -107,13 +110,43 @@ def _fingerprint(theta: np.ndarray, labels: np.ndarray, config: CoCoConfig) -> s
     return h.hexdigest()
 
 
+CHECKPOINT_KEYS = frozenset(
+    ("fingerprint", "net", "opt", "gen", "rng", "best_loss", "best_state", "stale", "history", "epoch")
+)
+
+
 def _save_checkpoint(path: str | Path, **state: Any) -> None:
+    """The training state to ``path``, atomically: tensors, state dicts, numbers, strings and lists of
+    dicts only, what ``torch.load(..., weights_only=True)`` reads back (no arbitrary objects)."""
     torch = _torch()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
     os.replace(tmp, path)
+
+
+def _load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """A checkpoint written by :func:`_save_checkpoint`, read with ``weights_only=True`` (runs no code).
+
+    Raises:
+        ArtifactError: not a checkpoint this code wrote (a pickle payload, a damaged file, other keys).
+    """
+    torch = _torch()
+    hint = "delete it to start the fit afresh"
+    try:
+        saved = torch.load(path, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as e:
+        lines = str(e).splitlines() or [type(e).__name__]
+        reason = next((line for line in lines if "Unsupported global" in line), lines[0])
+        reason = reason.split(". Please use")[0].strip()  # torch's advice to allowlist: not for crafted files
+        raise ArtifactError(
+            f"{path} is not a CoCo checkpoint that can be read safely: torch.load(weights_only=True) refused "
+            f"it ({reason}); {hint}"
+        ) from e
+    if not isinstance(saved, dict) or set(saved) != CHECKPOINT_KEYS:
+        raise ArtifactError(f"{path} does not hold the entries of a CoCo checkpoint; {hint}")
+    return saved
 
 
 def _network(n_in: int, hidden: int, n_out: int, dropout: float):
@@ -184,9 +217,9 @@ class CoCoProposer:
         self.history_ = []
         fingerprint = _fingerprint(theta, labels, cfg)
         if checkpoint is not None and Path(checkpoint).exists():
-            saved = torch.load(checkpoint, weights_only=False)
+            saved = _load_checkpoint(checkpoint)
             if saved["fingerprint"] != fingerprint:
-                raise ValueError(
+                raise ArtifactError(
                     f"{checkpoint} is a CoCo checkpoint for other data or settings; delete it or "
                     "pass another path"
                 )
@@ -290,6 +323,8 @@ class CoCoProposer:
         return self
 
     def save(self, path: Path) -> None:
+        """Strategies, standardisation and the network's weights (``net.<parameter>``) as arrays, the
+        training history in meta.json (:func:`save_artifact`)."""
         self._check_fitted()
         meta = ArtifactMeta(
             self.name,
@@ -297,27 +332,29 @@ class CoCoProposer:
             n_books_from_theta(len(self.mean_)),
             self.data_size_,
             settings=asdict(self.config),
+            state={"history": self.history_},
         )
-        state = {
-            "strategies": self.strategies_,
-            "mean": self.mean_,
-            "std": self.std_,
-            "net": {k: v.numpy() for k, v in self.net_.state_dict().items()},
-            "history": self.history_,
-        }
-        save_artifact(path, meta, state)
+        arrays = {"strategies": self.strategies_, "mean": self.mean_, "std": self.std_}
+        arrays.update({f"net.{k}": v.numpy() for k, v in self.net_.state_dict().items()})
+        save_artifact(path, meta, arrays)
 
     @classmethod
     def load(cls, path: Path, n_books: int | None = None) -> CoCoProposer:
+        """A proposer saved by :meth:`save`, its torch network rebuilt from the stored arrays."""
         torch = _torch()
-        meta, state = load_artifact(path, cls.name, n_books)
-        proposer = cls(CoCoConfig(**meta.settings))
-        proposer.strategies_, proposer.mean_, proposer.std_ = state["strategies"], state["mean"], state["std"]
+        meta, arrays = load_artifact(path, cls.name, n_books)
+        proposer = cls(config_from(CoCoConfig, meta.settings, path))
+        proposer.strategies_ = arrays["strategies"]
+        proposer.mean_, proposer.std_ = arrays["mean"], arrays["std"]
         net = _network(
             len(proposer.mean_), proposer.config.hidden, len(proposer.strategies_), proposer.config.dropout
         )
-        net.load_state_dict({k: torch.as_tensor(v) for k, v in state["net"].items()})
+        try:
+            net.load_state_dict({k: torch.as_tensor(arrays[f"net.{k}"]) for k in net.state_dict()})
+        except RuntimeError as e:  # weights of other shapes than the settings say
+            raise ArtifactError(f"{arrays.file} does not match its settings: {e}") from e
         net.eval()
-        proposer.net_, proposer.history_, proposer.data_size_ = net, state["history"], meta.data_size
+        proposer.net_, proposer.data_size_ = net, meta.data_size
+        proposer.history_ = meta.state.get("history", [])
         proposer._cache_weights()
         return proposer
