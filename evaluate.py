@@ -182,9 +182,10 @@ def policy_for(args: Args, method: str, size: int):
             path = None
             if spec.cache is not None:
                 path = args.data_dir / "learners" / f"{spec.cache}_n{args.n_books}_{size}"
-            have = path is not None and (path / "meta.json").exists()
+            # a cached artifact is loaded; an old pickle one (state.pkl) is refitted, never read
+            have = path is not None and (path / "meta.json").exists() and not (path / "state.pkl").exists()
             data = None if have else training_data(args, size)
-            learner = fitted_learner(method, data, path, n_books=args.n_books)
+            learner = fitted_learner(method, data, path, n_books=args.n_books, refit_legacy=True)
         _POLICIES[key] = make_policy(method, n_books=args.n_books, learner=learner)
     return _POLICIES[key]
 

@@ -169,17 +169,28 @@ def make_learner(name: str) -> Any:
     return resolve(spec.learner)()
 
 
-def fitted_learner(name: str, data: Any, path: str | Path | None = None, n_books: int = 3) -> Any:
+def fitted_learner(
+    name: str, data: Any, path: str | Path | None = None, n_books: int = 3, refit_legacy: bool = False
+) -> Any:
     """The learner of ``name`` fitted on ``data``; with ``path``, loaded from there or fitted and saved there.
 
     A learner that trains with checkpoints (``fit_to``, CoCo) resumes an interrupted fit at ``path``.
+    An artifact of the old pickle format is never read: it raises ``LegacyArtifactError``, or with
+    ``refit_legacy`` (a cache, like evaluate.py's) is fitted anew from ``data`` and replaced.
     """
+    from learners.base import LegacyArtifactError
+
     learner = make_learner(name)
     if path is None:
         return learner.fit(data)
     path = Path(path)
     if (path / "meta.json").exists():
-        return type(learner).load(path, n_books=n_books)
+        try:
+            return type(learner).load(path, n_books=n_books)
+        except LegacyArtifactError:
+            if not refit_legacy or data is None:
+                raise
+            print(f"{path} holds an old-format (pickle) learner, which is not read: fitting it anew")
     if data is None:
         raise ValueError(f"no learner artifact in {path} and no training data to fit one")
     if hasattr(learner, "fit_to"):

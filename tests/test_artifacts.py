@@ -189,3 +189,23 @@ def test_a_coco_checkpoint_loads_with_weights_only(tmp_path):
     CoCoProposer(CoCoConfig(hidden=8, epochs=3)).fit(_toy(), checkpoint=checkpoint, stop_after=1)
     saved = torch.load(checkpoint, weights_only=True)
     assert saved["epoch"] == 0 and isinstance(saved["opt"]["state"][0]["exp_avg"], torch.Tensor)
+
+
+def test_evaluate_refits_an_old_cached_learner_instead_of_reading_it(tmp_path):
+    """evaluate.py's learner cache: a pickle artifact is replaced by a fit, and its payload never runs."""
+    from learners.base import ArrayData
+    from policies import fitted_learner
+
+    marker = tmp_path / "MARKER"
+    folder = tmp_path / "knn_cache"
+    folder.mkdir()
+    (folder / "meta.json").write_text(json.dumps({"learner": "knn", "target": "x", "n_books": 3,
+                                                  "data_size": 1, "format": 1, "settings": {}}))  # fmt: skip
+    (folder / "state.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    rng = np.random.default_rng(0)
+    data = ArrayData(rng.normal(size=(12, 17)), x=rng.normal(size=(12, 92)))
+    with pytest.raises(LegacyArtifactError):
+        fitted_learner("knn_mpcc", data, folder)
+    learner = fitted_learner("knn_mpcc", data, folder, refit_legacy=True)
+    assert not marker.exists() and not (folder / "state.pkl").exists()
+    assert len(learner.propose(data.theta[0], 3)) == 3
