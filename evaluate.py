@@ -150,6 +150,7 @@ def record(method: str, size: int, seed: int, inst: Instance, result: SolveResul
         "solver_success": bool(result.found),
         "any_candidate_claimed": bool(result.extras.get("any_claimed", result.found)),
         "fallback_used": bool(result.extras.get("fallback_used", False)),
+        "fallback_stage": int(result.extras.get("fallback_stage", 0)),
         "solver_status": result.status,
         "objective": None if verdict is None else verdict.objective,
         "cost": None if verdict is None else verdict.cost,

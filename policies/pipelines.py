@@ -212,8 +212,36 @@ def _constructive() -> Any:
     return ConstructiveSolver()
 
 
+class FromConstructive:
+    """``solver`` started from the constructive placement, whatever guess it is handed (a fallback stage)."""
+
+    def __init__(self, solver: Any) -> None:
+        self.solver = solver
+
+    def solve(self, instance: Instance, guess: Any = None, trial: int = 1) -> SolveResult:
+        from solvers.constructive import constructive_placement
+
+        start = constructive_placement(instance)
+        if start is None:
+            return SolveResult(False, None, None, "no constructive placement to start from", trials=trial)
+        return self.solver.solve(instance, start, trial=trial)
+
+
+def _fallbacks(mpcc_step: bool) -> list[Any]:
+    """The last resorts of the verified routes: optionally an MPCC from the constructive placement,
+    then the constructive placement itself (it succeeds on every generated instance)."""
+    return ([FromConstructive(_mpcc())] if mpcc_step else []) + [_constructive()]
+
+
 def knn_exact(
-    *, n_books: int, data: Any = None, learner: Any, k: int = 20, rank_first: int = 3, fallback: bool = True
+    *,
+    n_books: int,
+    data: Any = None,
+    learner: Any,
+    k: int = 20,
+    rank_first: int = 3,
+    mpcc_step: bool = False,
+    fallback: bool = True,
 ) -> SolverPolicy:
     """The neighbours' stored solutions, each re-solved exactly (its modes, rotations, normals kept).
 
@@ -225,7 +253,7 @@ def knn_exact(
         proposer=learner,
         k=k,
         shelf=shelf_for(n_books),
-        fallback=_constructive() if fallback else None,
+        fallback=_fallbacks(mpcc_step) if fallback else None,
         rank_first=rank_first,
     )
 
@@ -237,11 +265,17 @@ def miqp_exact(
     learner: Any,
     k: int = 20,
     pinned: tuple[str, ...] = ("modes", "theta", "a"),
+    rank_first: int = 3,
+    mpcc_step: bool = True,
     fallback: bool = True,
 ) -> SolverPolicy:
     """A binary-vector learner's top k → pinned QP (``pinned`` groups; the vertex cells free) →
     exact re-solve from its point (knn_miqp_exact, coco_miqp_exact: the paper's route, repaired).
-    Top 20 rather than the paper's 10: more candidates only cost time where the first ones fail."""
+
+    Top 20 rather than the paper's 10 (more candidates cost time only where the first ones fail);
+    the first ``rank_first`` verified cheapest first; then an MPCC from the constructive placement
+    (``mpcc_step``) and the constructive placement itself as last resorts.
+    """
     from solvers.pinned_qp import PinnedQP, PinnedQPSettings
 
     solver = Chained(PinnedQP(PinnedQPSettings(pinned=tuple(pinned))), _exact())
@@ -250,7 +284,8 @@ def miqp_exact(
         proposer=learner,
         k=k,
         shelf=shelf_for(n_books),
-        fallback=_constructive() if fallback else None,
+        fallback=_fallbacks(mpcc_step) if fallback else None,
+        rank_first=rank_first,
     )
 
 

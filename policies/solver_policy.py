@@ -54,10 +54,12 @@ class SolverPolicy:
             order of their objective (found ones first, cheapest first), so the cheapest accepted
             one of them wins; later candidates are tried one at a time as usual. 1 (default) is
             plain rank order. ``trials`` then counts every candidate solved.
-        fallback: an optional last resort, a solver called as ``fallback.solve(instance, None,
-            trial)`` when no candidate was accepted (e.g. the constructive placement, which
-            succeeds on every generated instance). Its use is counted as a trial and reported in
-            ``extras["fallback_used"]``, so success without it can be read off the records.
+        fallback: an optional last resort: a solver, or a sequence of them tried in order, each
+            called as ``solve(instance, None, trial)`` when nothing before it was accepted (e.g. an
+            MPCC from the constructive placement, then the constructive placement itself, which
+            succeeds on every generated instance). Each use is a trial; ``extras["fallback_stage"]``
+            is the 1-based stage that answered (0: a candidate did) and ``extras["fallback_used"]``
+            says whether the last stage, the safety net, did: success without it is the real figure.
     """
 
     def __init__(
@@ -68,7 +70,7 @@ class SolverPolicy:
         k: int = 1,
         shelf: Shelf | None = None,
         stop_on: str = "verify",
-        fallback: Solver | None = None,
+        fallback: Solver | Sequence[Solver] | None = None,
         rank_first: int = 1,
     ) -> None:
         if not isinstance(rank_first, int) or rank_first < 1:
@@ -80,7 +82,13 @@ class SolverPolicy:
         self.stop_on = stop_on
         self.solver, self.guess, self.proposer, self.k = solver, guess, proposer, k
         self.shelf = shelf  # None: the default shelf of each observation's N (bookshelf_env.shelf_for)
-        self.fallback, self.rank_first = fallback, rank_first
+        if fallback is None:
+            self.fallback: tuple[Solver, ...] = ()
+        elif isinstance(fallback, Sequence):
+            self.fallback = tuple(fallback)
+        else:
+            self.fallback = (fallback,)
+        self.rank_first = rank_first
         self.last_result: SolveResult | None = None
 
     @property
@@ -132,20 +140,26 @@ class SolverPolicy:
                 claimed = claimed or result.found
             if self.stop_on == "solver":
                 accepted = result.found
-            elif i == len(candidates) - 1 and self.fallback is None:
+            elif i == len(candidates) - 1 and not self.fallback:
                 break  # the last candidate is returned whatever verify says: no need to ask it
             else:
                 accepted = result.placement is not None and verify(instance, result.placement).success
             if accepted:
                 break
-        fallback_used = False
-        if not accepted and self.fallback is not None:
-            result = self.fallback.solve(instance, None, trial=n_done + 1)
+        stage = 0
+        for stage, last_resort in enumerate(self.fallback if not accepted else (), start=1):
+            n_done += 1
+            result = last_resort.solve(instance, None, trial=n_done)
             solver_time += result.solver_time
-            fallback_used = True
+            if stage == len(self.fallback):
+                break  # the safety net's answer stands whatever verify says
+            if result.placement is not None and verify(instance, result.placement).success:
+                break
+        fallback_used = bool(self.fallback) and stage == len(self.fallback)
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
             result = SolveResult(False, None, None, "no candidates proposed", trials=0)
         extras = {**result.extras, "any_claimed": claimed, "fallback_used": fallback_used}
+        extras["fallback_stage"] = stage
         result = replace(
             result, wall_time=time.perf_counter() - start, solver_time=solver_time, extras=extras
         )

@@ -283,3 +283,22 @@ def test_predict_from_theta_alone_derives_the_shelf_from_n(n):
     placement = action_to_placement(action, inst.shelf, n)
     reference = policy.solve(inst)
     np.testing.assert_allclose(placement, np.clip(reference.placement, -1e9, 1e9), atol=1e-6)
+
+
+def test_fallback_stages_run_in_order_and_only_the_last_counts_as_the_safety_net():
+    class Never:
+        def solve(self, instance, guess, trial=1):
+            return SolveResult(False, None, None, "nothing", trials=trial)
+
+    class Before:  # answers with the before-scene, which verify accepts
+        def solve(self, instance, guess, trial=1):
+            return SolveResult(True, instance.before_placement, 0.0, "before", trials=trial)
+
+    inst = sample_instance(np.random.default_rng(0))
+    rescued = SolverPolicy(Never(), guess="x", fallback=[Before(), Never()]).solve(inst)
+    assert rescued.status == "before" and rescued.trials == 2
+    assert rescued.extras["fallback_stage"] == 1 and not rescued.extras["fallback_used"]
+    netted = SolverPolicy(Never(), guess="x", fallback=[Never(), Before()]).solve(inst)
+    assert netted.extras["fallback_stage"] == 2 and netted.extras["fallback_used"] and netted.trials == 3
+    direct = SolverPolicy(Before(), guess="x", fallback=[Never()]).solve(inst)
+    assert direct.extras["fallback_stage"] == 0 and direct.trials == 1
