@@ -24,8 +24,24 @@ from solvers.result import SolveResult
 GAP_CLEARANCE_PX = 1.0  # free space kept on each side of a book put in a gap
 
 
+def in_hand_footprint(instance: Instance) -> tuple[float, float, float] | None:
+    """(floor width, centre height, θ) of the book in hand: upright when it fits under the shelf's
+    top, else lying on its side (θ = π/2); None when it fits neither way."""
+    w, h = instance.sizes[-1]
+    if h <= instance.shelf.height:
+        return float(w), float(h) / 2, 0.0
+    if w <= instance.shelf.height:
+        return float(h), float(w) / 2, float(np.pi / 2)
+    return None
+
+
 def gap_placement(instance: Instance, clearance: float = GAP_CLEARANCE_PX) -> np.ndarray | None:
-    """Stored books unmoved, the book in hand upright in the widest fitting gap; None if none fits."""
+    """Stored books unmoved, the book in hand upright (lying, if it is taller than the shelf) in the
+    widest fitting gap; None if none fits."""
+    footprint = in_hand_footprint(instance)
+    if footprint is None:
+        return None
+    width, y, angle = footprint
     sizes = instance.sizes
     verts = vertices(sizes[:-1], instance.stored_poses)
     spans = sorted((float(v[:, 0].min()), float(v[:, 0].max())) for v in verts)
@@ -33,20 +49,24 @@ def gap_placement(instance: Instance, clearance: float = GAP_CLEARANCE_PX) -> np
     best: tuple[float, float] | None = None
     reach = instance.shelf.left
     for lo, hi in [*spans, (instance.shelf.right, instance.shelf.right)]:
-        if lo - reach >= sizes[-1, 0] + 2 * clearance and (best is None or lo - reach > best[1] - best[0]):
+        if lo - reach >= width + 2 * clearance and (best is None or lo - reach > best[1] - best[0]):
             best = (reach, lo)
         reach = max(reach, hi)
     if best is None:
         return None
-    w, h = sizes[-1]
     x = (best[0] + best[1]) / 2
-    return np.vstack([instance.stored_poses, [x, h / 2, 0.0]])
+    return np.vstack([instance.stored_poses, [x, y, angle]])
 
 
 def upright_placement(instance: Instance) -> np.ndarray | None:
-    """Every book upright side by side, evenly spaced; None if their widths exceed the shelf."""
+    """Every book upright side by side (the book in hand lying if it is taller than the shelf), evenly
+    spaced; None if they do not fit."""
     n = instance.n_books
-    widths, heights = instance.sizes[:, 0], instance.sizes[:, 1]
+    footprint = in_hand_footprint(instance)
+    if footprint is None:
+        return None
+    widths, heights = instance.sizes[:, 0].copy(), instance.sizes[:, 1].copy()
+    widths[n], heights[n] = footprint[0], 2 * footprint[1]
     spare = instance.shelf.width - widths.sum()
     if spare < 0 or heights.max() > instance.shelf.height:
         return None
@@ -58,7 +78,7 @@ def upright_placement(instance: Instance) -> np.ndarray | None:
         placement = np.zeros((n + 1, 3))
         x = instance.shelf.left + gap
         for book in order:
-            placement[book] = (x + widths[book] / 2, heights[book] / 2, 0.0)
+            placement[book] = (x + widths[book] / 2, heights[book] / 2, footprint[2] if book == n else 0.0)
             x += widths[book] + gap
         cost = float(np.sum((placement[:n, :2] - instance.stored_poses[:, :2]) ** 2))
         if cost < best_cost:
@@ -87,7 +107,7 @@ class ConstructiveSolver:
                 False,
                 None,
                 None,
-                "no upright arrangement fits",
+                "no arrangement fits (the books are wider than the shelf)",
                 trials=trial,
                 wall_time=elapsed,
                 solver_time=elapsed,
