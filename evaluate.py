@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import os
 import platform
@@ -77,6 +78,9 @@ class Args:
     pictures: int = field(default=3, metadata={"help": "solved shelves drawn per method"})
     summary_only: bool = field(
         default=False, metadata={"help": "no solving: summarise what results.jsonl in --out holds"}
+    )
+    overwrite: bool = field(
+        default=False, metadata={"help": "start --out afresh instead of resuming its results.jsonl"}
     )
 
     def __post_init__(self) -> None:
@@ -191,28 +195,60 @@ def policy_for(args: Args, method: str, size: int):
     return _POLICIES[key]
 
 
-def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]]]) -> list[dict]:
-    args, spec, size, items = job
+def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]], str]) -> list[dict]:
+    args, spec, size, items, identity = job
     if spec.name not in available_policies():
         add_spec(spec)  # a worker process learns an entry registered by import path in the parent
     policy = policy_for(args, spec.name, size)
     out = []
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
-        out.append(record(spec.name, size, seed, inst, policy.solve(inst), spec.solver))
+        rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver)
+        out.append({**rec, "identity": identity})
     return out
 
 
-def load_done(path: Path) -> dict[tuple[str, int, int], dict]:
-    """Records already written; a torn last line (an interrupted run) is dropped."""
-    done: dict[tuple[str, int, int], dict] = {}
+def run_identity(args: Args, spec: PolicySpec) -> str:
+    """A hash of what decides a record's answer besides its seed and data size: the policy's
+    factory and learner, N, the verifier's tolerances, the env version and where the instances
+    come from. A rerun into the same --out reuses a record only when its identity matches."""
+    from dataclasses import asdict
+
+    from bookshelf_env import ENV_ID, Tolerances
+
+    def name(target: Any) -> str | None:
+        if target is None or isinstance(target, str):
+            return target
+        return f"{getattr(target, '__module__', '?')}:{getattr(target, '__qualname__', repr(target))}"
+
+    what = {
+        "method": spec.name,
+        "factory": name(spec.factory),
+        "learner": name(spec.learner),
+        "n_books": args.n_books,
+        "tolerances": asdict(Tolerances()),
+        "env": ENV_ID,
+        "instances": str(args.theta_file) if args.theta_file is not None else "seeds",
+        "training_data": str(args.data_dir / f"n{args.n_books}_mpcc") if spec.needs_data else None,
+    }
+    blob = json.dumps(what, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def _key(rec: dict) -> tuple:
+    return (rec["method"], rec["data_size"], rec["seed"], rec.get("identity"))
+
+
+def load_done(path: Path) -> dict[tuple, dict]:
+    """Records already written, by (method, size, seed, identity); a torn last line is dropped."""
+    done: dict[tuple, dict] = {}
     if path.exists():
         for line in path.read_text().splitlines():
             try:
                 rec = json.loads(line)
             except json.JSONDecodeError:
                 continue
-            done[(rec["method"], rec["data_size"], rec["seed"])] = rec
+            done[_key(rec)] = rec
     return done
 
 
@@ -220,6 +256,8 @@ def run(args: Args) -> list[dict]:
     """Evaluate every (method, size) on the test set, appending to results.jsonl as it goes."""
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "results.jsonl"
+    if args.overwrite and path.exists():
+        path.unlink()
     done = load_done(path)
     # Rewrite what survived, so a torn line from an interrupted run cannot linger.
     tmp = path.with_suffix(".tmp")
@@ -228,8 +266,10 @@ def run(args: Args) -> list[dict]:
     tests = test_set(args)
     methods = args.methods or tuple(available_policies())
     jobs = []
+    identities = {}
     for method in methods:
         spec = policy_spec(method)
+        identity = identities[method] = run_identity(args, spec)
         if args.jobs > 1 and not spec.portable:
             raise ValueError(
                 f"method {method!r} was registered with a factory worker processes cannot import: register "
@@ -239,10 +279,10 @@ def run(args: Args) -> list[dict]:
             print(f"skipping {method}: it reads the before-scene, which a Θ file does not carry")
             continue
         for size in args.sizes if spec.needs_data else (0,):
-            todo = [(s, i.to_dict()) for s, i in tests if (method, size, s) not in done]
+            todo = [(s, i.to_dict()) for s, i in tests if (method, size, s, identity) not in done]
             if todo and spec.needs_data and args.jobs > 1:
                 policy_for(args, method, size)  # data and learners are made (and cached) once, here
-            jobs += [(args, spec, size, todo[k : k + CHUNK]) for k in range(0, len(todo), CHUNK)]
+            jobs += [(args, spec, size, todo[k : k + CHUNK], identity) for k in range(0, len(todo), CHUNK)]
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
         if args.jobs == 1:
@@ -255,13 +295,17 @@ def run(args: Args) -> list[dict]:
         for recs in chunks:
             for rec in recs:
                 sink.write(json.dumps(rec) + "\n")
-                done[(rec["method"], rec["data_size"], rec["seed"])] = rec
+                done[_key(rec)] = rec
             sink.flush()
             bar.update(len(recs))
         if args.jobs > 1:
             pool.close()
     wanted = {s for s, _ in tests}
-    return [r for r in done.values() if r["seed"] in wanted and r["method"] in methods]
+    return [
+        r
+        for r in done.values()
+        if r["seed"] in wanted and r["method"] in identities and r.get("identity") == identities[r["method"]]
+    ]
 
 
 # ---- summary ---------------------------------------------------------------------------------
@@ -447,8 +491,13 @@ def main(argv: list[str] | None = None) -> None:
         print(f"evaluate.py: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     if args.summary_only:
-        records = list(load_done(args.out / "results.jsonl").values())
-        records = [r for r in records if not args.methods or r["method"] in args.methods]
+        # the last record written per (method, size, seed): a folder rerun with other settings
+        # holds the older ones too
+        latest = {
+            (r["method"], r["data_size"], r["seed"]): r
+            for r in load_done(args.out / "results.jsonl").values()
+        }
+        records = [r for r in latest.values() if not args.methods or r["method"] in args.methods]
         if not records:
             raise SystemExit(f"no records in {args.out / 'results.jsonl'} to summarise")
     else:

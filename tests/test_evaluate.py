@@ -84,3 +84,29 @@ def test_a_data_driven_method_makes_its_training_data_on_demand(tmp_path):
         inst = Instance.from_dict(rec["instance"])
         if rec["placement"] is not None:
             assert rec["verified_success"] == verify(inst, np.array(rec["placement"])).success
+
+
+def test_a_rerun_with_another_n_or_setting_computes_new_records(tmp_path):
+    out = tmp_path / "eval"
+    base = ["--methods", "constructive", "--n-test", "2", "--out", str(out), "--pictures", "0"]
+    evaluate.main(base)
+    first = _records(out / "results.jsonl")
+    evaluate.main(base)  # the same settings: resumed, nothing recomputed
+    assert _records(out / "results.jsonl") == first
+    evaluate.main([*base, "--n-books", "2"])  # another N: new records, not the N = 3 ones
+    records = _records(out / "results.jsonl")
+    assert len(records) == 4
+    n2 = [r for r in records if r["n_books"] == 2]
+    assert len(n2) == 2 and {r["identity"] for r in n2}.isdisjoint({r["identity"] for r in first})
+    for rec in n2:
+        assert len(rec["theta"]) == 5 * 2 + 2
+    from policies import register_policy
+
+    register_policy("constructive_alias", "policies.pipelines:mpcc_constructive", overwrite=True)
+    evaluate.main([*base, "--methods", "constructive_alias"])
+    register_policy("constructive_alias", "policies.pipelines:constructive", overwrite=True)
+    evaluate.main([*base, "--methods", "constructive_alias"])  # another factory under the same id
+    alias = [r for r in _records(out / "results.jsonl") if r["method"] == "constructive_alias"]
+    assert len(alias) == 4 and len({r["identity"] for r in alias}) == 2
+    evaluate.main([*base, "--overwrite"])
+    assert len(_records(out / "results.jsonl")) == 2
