@@ -18,7 +18,7 @@ from policies import (
 from solvers.result import SolveResult
 
 FAST_NO_DATA = ["constructive", "mpcc_zero", "mpcc_manual", "mpcc_constructive"]
-SLOW_NO_DATA = ["admm", "bonmin", "miqp_full"]
+SLOW_NO_DATA = ["admm", "bonmin", "miqp_full", "miqp_full_exact"]
 
 
 def _records(path):
@@ -45,8 +45,12 @@ def _same_as_evaluate(name, tmp_path, n=5):
 
 
 def test_every_builtin_is_listed_with_what_it_needs():
+    from policies.pipelines import BUILTINS
+
     names = available_policies()
-    assert set(FAST_NO_DATA + SLOW_NO_DATA) <= set(names)
+    # every built-in policy that needs no training data is compared with evaluate.py below
+    builtin = [entry["name"] for entry in BUILTINS]
+    assert {n for n in builtin if not policy_spec(n).needs_data} == set(FAST_NO_DATA + SLOW_NO_DATA)
     assert {"knn_mpcc", "knn_miqp", "coco_miqp", "bc_mpcc"} <= set(names)
     table = describe_policies()
     for name in names:
@@ -65,7 +69,7 @@ def test_a_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SLOW_NO_DATA)
 def test_a_slow_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
-    _same_as_evaluate(name, tmp_path)
+    _same_as_evaluate(name, tmp_path, n=3 if name.startswith("miqp") else 5)  # SCIP: up to 60 s each
 
 
 def test_unknown_names_and_missing_data_are_refused_clearly():
