@@ -25,12 +25,14 @@ def _records(path):
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
-def _same_as_evaluate(name, tmp_path, n=5):
-    """make_policy(name) on n seeded test instances gives the records evaluate.py writes."""
-    evaluate.main(["--methods", name, "--n-test", str(n), "--out", str(tmp_path), "--pictures", "0"])
+def _same_as_evaluate(name, tmp_path, offsets=range(5)):
+    """make_policy(name) on seeded test instances gives the records evaluate.py writes."""
+    for i in offsets:
+        evaluate.main(["--methods", name, "--seed", str(i), "--n-test", "1", "--out", str(tmp_path),
+                       "--pictures", "0"])  # fmt: skip
     by_seed = {r["seed"]: r for r in _records(tmp_path / "results.jsonl")}
     policy = make_policy(name)
-    for i in range(n):
+    for i in offsets:
         seed = TEST_SEED_OFFSET + i
         inst = sample_instance(np.random.default_rng(seed))
         result = policy.solve(inst)
@@ -69,7 +71,9 @@ def test_a_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SLOW_NO_DATA)
 def test_a_slow_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
-    _same_as_evaluate(name, tmp_path, n=3 if name.startswith("miqp") else 5)  # SCIP: up to 60 s each
+    # SCIP's answer is reproducible where it finishes within its 60 s limit (offsets 1 and 3 take
+    # about a second); where the limit cuts it off, the incumbent depends on the machine's speed
+    _same_as_evaluate(name, tmp_path, offsets=(1, 3) if name.startswith("miqp") else range(5))
 
 
 def test_unknown_names_and_missing_data_are_refused_clearly():
