@@ -19,7 +19,7 @@ import numpy as np
 
 from bookshelf_env.geometry import vertices, wrap_angle
 from bookshelf_env.instance import Instance
-from solvers.model import CORNER_SIGNS, BookshelfModel
+from solvers.model import BookshelfModel
 from solvers.result import SolveResult
 
 LYING_SIN = 0.95  # |sin θ| ≥ this: lying (§3 thresholds, ε_θ = 0.05)
@@ -54,16 +54,25 @@ def separating_line(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, fl
     positive iff the polygons are disjoint). b is halfway across the gap. Overlapping polygons get
     the axis of least penetration, which is the best any line can do.
     """
-    best_gap, best = -np.inf, (np.array([1.0, 0.0]), 0.0)
-    for poly in (left, right):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        for a in np.concatenate([normals, -normals]):
-            hi_left, lo_right = float((left @ a).max()), float((right @ a).min())
-            if lo_right - hi_left > best_gap + 1e-12:
-                best_gap, best = lo_right - hi_left, (a, 0.5 * (hi_left + lo_right))
-    return best
+    n_left, n_right = _edge_normals(left), _edge_normals(right)
+    axes = np.concatenate([n_left, -n_left, n_right, -n_right])  # each polygon's normals, both ways
+    # one batched matrix-vector product per axis: bit-identical to ``left @ a`` axis by axis
+    hi_left = (left[None] @ axes[:, :, None])[:, :, 0].max(axis=1)
+    lo_right = (right[None] @ axes[:, :, None])[:, :, 0].min(axis=1)
+    gaps = (lo_right - hi_left).tolist()
+    best_gap, best_i = -np.inf, -1
+    for i, gap in enumerate(gaps):  # the first axis that beats the best by more than 1e-12
+        if gap > best_gap + 1e-12:
+            best_gap, best_i = gap, i
+    if best_i < 0:
+        return np.array([1.0, 0.0]), 0.0
+    return axes[best_i], 0.5 * (float(hi_left[best_i]) + float(lo_right[best_i]))
+
+
+def _edge_normals(poly: np.ndarray) -> np.ndarray:
+    edges = np.roll(poly, -1, axis=0) - poly
+    normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+    return normals / np.linalg.norm(normals, axis=1, keepdims=True)
 
 
 def zero_guess(model: BookshelfModel) -> np.ndarray:
@@ -101,22 +110,19 @@ def guess_from_placement(
     poses[:, 2] = wrap_angle(poses[:, 2])  # a rectangle is π-symmetric; keeps r00 = cos θ ≥ 0
     verts = vertices(sizes, poses)
     x = np.zeros(lay.n_vars)
-    for b in range(lay.n_bodies):
-        px, py, t = poses[b]
-        c, s = np.cos(t), np.sin(t)
-        values = {"x": px, "y": py, "r00": c, "r01": -s, "r10": s, "r11": c}
-        for k in range(len(CORNER_SIGNS)):
-            values[f"v{k + 1}x"], values[f"v{k + 1}y"] = verts[b, k]
-        for name, value in values.items():
-            x[lay.book(b, name)] = value
-        if b == lay.in_hand:
-            mode = in_hand or in_hand_mode(t)
-        else:
-            mode = stored_mode(t)
+    n_bodies = lay.n_bodies
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    # BOOK_FIELDS order per body: x, y, r00, r01, r10, r11, v1x, v1y, …, v4y (contiguous blocks)
+    block = np.column_stack([poses[:, 0], poses[:, 1], c, -s, s, c, verts.reshape(n_bodies, -1)])
+    x[: block.size] = block.ravel()
+    for b in range(n_bodies):
+        t = poses[b, 2]
+        mode = (in_hand or in_hand_mode(t)) if b == lay.in_hand else stored_mode(t)
         x[lay.z(b, mode)] = 1.0
     for j, (left, right) in enumerate(lay.pairs):
         a, off = separating_line(verts[left], verts[right])
-        x[lay.pair(j, "a0")], x[lay.pair(j, "a1")], x[lay.pair(j, "b")] = a[0], a[1], off
+        at = lay.pair(j, "a0")  # a0, a1, b contiguous
+        x[at], x[at + 1], x[at + 2] = a[0], a[1], off
     return x
 
 

@@ -379,6 +379,11 @@ class BookshelfModel:
             out["G"] = max(out["G"], integrality)
         return out
 
+    @cached_property
+    def residuals(self) -> Residuals:
+        """:meth:`max_violation` from casadi functions built once (for solvers that call it per solve)."""
+        return Residuals(self)
+
     def _bound_indices(self, family: str) -> np.ndarray:
         lay = self.layout
         if family == "D":
@@ -386,6 +391,54 @@ class BookshelfModel:
         return np.array(
             [lay.book(b, f) for b in range(lay.n_bodies) for f in BOOK_FIELDS if f.startswith("v")]
         )
+
+
+class Residuals:
+    """The exact rows A–L of a model as one casadi function of (x, Θ), built once.
+
+    ``residuals(x, theta)`` returns what ``model.max_violation(x, theta)`` returns (same keys, the
+    same values up to floating-point rounding of the row expressions) without rebuilding the rows
+    in Python on every call: about 0.05 ms instead of about 1 ms for N = 3.
+    """
+
+    def __init__(self, model: BookshelfModel) -> None:
+        import casadi as ca
+
+        self.model = model
+        lay = model.layout
+        x = ca.SX.sym("x", lay.n_vars)
+        p = ca.SX.sym("theta", model.theta_size)
+        rows = model.rows(x, p)
+        self.function = ca.Function("residuals", [x, p], [ca.vertcat(*[r.expr for r in rows])])
+        self.lb = np.array([r.lb for r in rows], dtype=float)
+        self.ub = np.array([r.ub for r in rows], dtype=float)
+        fam = [r.family for r in rows]
+        self.families = [f for f in FAMILIES if f in fam]
+        # rows come family by family (model.rows extends per family): contiguous slices
+        self.starts = np.array([fam.index(f) for f in self.families])
+        self.box_lb, self.box_ub = model.bounds()
+        self.box_idx = {name: model._bound_indices(name) for name in ("B", "D")}
+
+    def __call__(self, x: np.ndarray, theta: np.ndarray, round_binaries: bool = True) -> dict[str, float]:
+        model = self.model
+        x, theta = model.check_x(x).copy(), model._check_theta(theta)
+        zs = model.layout.z_slice
+        integrality = float(np.max(np.minimum(np.abs(x[zs]), np.abs(1 - x[zs]))))
+        if round_binaries:
+            x[zs] = np.rint(np.clip(x[zs], 0, 1))
+        values = np.asarray(self.function(x, theta), dtype=float).ravel()
+        worst = np.maximum(np.maximum(self.lb - values, values - self.ub), 0.0)
+        per_family = np.maximum.reduceat(worst, self.starts)
+        out = dict.fromkeys(FAMILIES, 0.0)
+        out.update({f: float(v) for f, v in zip(self.families, per_family, strict=True)})
+        box = np.maximum(self.box_lb - x, x - self.box_ub)
+        for name, idx in self.box_idx.items():
+            out[name] = max(out[name], float(box[idx].max(initial=0.0)))
+        if round_binaries:
+            out["integrality"] = integrality
+        else:
+            out["G"] = max(out["G"], integrality)
+        return out
 
 
 # ---- helpers shared by the families ----

@@ -44,7 +44,7 @@ WARM_START_IPOPT = {
 class MPCCSettings:
     """Settings of :class:`MPCCSolver`."""
 
-    plugin: str = "ipopt"  # casadi nlpsol plugin ("ipopt", "sqpmethod", ...)
+    plugin: str = "ipopt"  # casadi nlpsol plugin ("ipopt", "uno", "sqpmethod", ...)
     max_iter: int = 1000  # backend iteration cap
     time_limit: float = 10.0  # s, wall clock per solve (IPOPT max_wall_time; ignored by others)
     complementarity_eps: float = 1e-8  # ε in z (1 − z) ≤ ε
@@ -88,6 +88,14 @@ class MPCCSettings:
                 "ipopt.max_iter": self.max_iter,
                 "ipopt.max_wall_time": float(self.time_limit),
                 "ipopt.linear_solver": "mumps",
+            })  # fmt: skip
+        elif self.plugin == "uno":
+            opts.update({
+                "uno.preset": "filtersqp",  # Uno's trust-region filter SQP (the issue's measurements)
+                "uno.logger": "SILENT" if self.print_level == 0 else "INFO",
+                "uno.print_solution": "no",
+                "uno.max_iterations": self.max_iter,
+                "uno.time_limit": float(self.time_limit),
             })  # fmt: skip
         elif self.plugin == "sqpmethod":
             opts.update({
@@ -166,14 +174,23 @@ class MPCCSolver:
         """x0 for ``guess``: a name in GUESS_NAMES, an (N+1, 3) placement, an x, or a SolveResult."""
         return initial_guess_vector(self.model_for(instance), instance, guess)
 
-    def solve(self, instance: Instance, guess: Guess = "manual", trial: int = 1) -> SolveResult:
+    def solve(
+        self, instance: Instance, guess: Guess | Mapping[str, Any] = "manual", trial: int = 1
+    ) -> SolveResult:
         """Solve the MPCC for ``instance`` from ``guess``; a failed solve has found=False.
+
+        ``guess`` is anything :func:`solvers.guesses.initial_guess_vector` takes, or a mapping with
+        ``x`` and the multipliers ``lam_x``, ``lam_g`` of this NLP (e.g. a stored dataset row): like a
+        SolveResult with multipliers, that is a primal-dual start (IPOPT: the warm-start NLP).
 
         Raises:
             ValueError: misuse only: an unknown guess name, bad shapes, NaN, a manual guess
                 without a before-scene.
         """
-        has_multipliers = isinstance(guess, SolveResult) and "lam_x" in guess.extras
+        multipliers = _multipliers(guess)
+        has_multipliers = multipliers is not None
+        if isinstance(guess, Mapping):
+            guess = guess["x"]
         warm = has_multipliers and self.settings.plugin == "ipopt" and bool(self.settings.warm_start_options)
         built = self._build(instance, warm)  # once per (N, shelf); its time is in extras["build_time"]
         start = time.perf_counter()
@@ -186,9 +203,10 @@ class MPCCSolver:
             x0=x0, p=theta, lbx=built.lbx, ubx=built.ubx, lbg=built.lbg, ubg=built.ubg
         )
         if has_multipliers:
-            if len(guess.extras["lam_g"]) != len(built.lbg):
-                raise ValueError("the SolveResult's multipliers belong to a differently built NLP")
-            args.update(lam_x0=guess.extras["lam_x"], lam_g0=guess.extras["lam_g"])
+            lam_x, lam_g = multipliers
+            if len(lam_g) != len(built.lbg) or len(lam_x) != len(built.lbx):
+                raise ValueError("the guess's multipliers belong to a differently built NLP")
+            args.update(lam_x0=lam_x, lam_g0=lam_g)
         try:
             out = built.solver(**args)
         except RuntimeError as e:  # the backend gave up without a result: data, not an exception
@@ -198,7 +216,7 @@ class MPCCSolver:
         x = np.asarray(out["x"], dtype=float).ravel()
         found = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
         if np.all(np.isfinite(x)):
-            violations = model.max_violation(x, theta)
+            violations = model.residuals(x, theta)  # = model.max_violation, from a built function
             worst = worst_violation(violations)
             placement, binaries = model.placement(x), model.binaries(x)
             objective = float(model.objective(x, theta))
@@ -219,8 +237,29 @@ class MPCCSolver:
             iterations=int(stats["iter_count"]) if "iter_count" in stats else None,
             extras={
                 "build_time": built.build_time,
+                "backend": self.settings.plugin,
                 "lam_x": np.asarray(out["lam_x"], dtype=float).ravel(),
                 "lam_g": np.asarray(out["lam_g"], dtype=float).ravel(),
                 "last_placement": placement,
             },
         )
+
+
+def _multipliers(guess: Guess | Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lam_x, lam_g) a guess carries: a SolveResult's extras, or a mapping with x, lam_x, lam_g."""
+    source: Any = None
+    if isinstance(guess, SolveResult):
+        source = guess.extras
+    elif isinstance(guess, Mapping):
+        if "x" not in guess:
+            raise ValueError(
+                f"a mapping used as a guess needs 'x' (and optionally lam_x, lam_g), got {list(guess)}"
+            )
+        source = guess
+    if source is None or "lam_x" not in source or "lam_g" not in source:
+        return None
+    lam_x = np.asarray(source["lam_x"], dtype=float).ravel()
+    lam_g = np.asarray(source["lam_g"], dtype=float).ravel()
+    if not (np.all(np.isfinite(lam_x)) and np.all(np.isfinite(lam_g))):
+        return None  # a row stored without multipliers (NaN): a primal start only
+    return lam_x, lam_g
