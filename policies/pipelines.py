@@ -15,6 +15,7 @@ leaves (a solver never builds another):
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Any
 
@@ -48,6 +49,64 @@ class Chained:
         )
 
 
+class Cascade:
+    """Leaves tried in order on the same guess; the first whose point is not rejected is the answer.
+
+    ``reject="verify"`` (default): a point is rejected when ``bookshelf_env.verify`` does not accept
+    its placement (the issue 15 measurement's rule); ``"status"``: when the leaf does not claim
+    success (``found``), no verify inside. The last leaf's result is returned whatever it is. One
+    call is one candidate: ``trials`` stays the caller's ``trial`` (inner attempts are
+    ``extras["attempts"]``, their statuses ``extras["attempt_statuses"]``). Times add up every
+    attempt; the verify time spent choosing is ``extras["verify_time"]``; a result this cascade
+    verified carries ``extras["verify_success"] = True``, so :class:`SolverPolicy` does not verify
+    it again. ``name`` is recorded as ``extras["mpcc_strategy"]``.
+    """
+
+    def __init__(self, leaves: list[Any], reject: str = "verify", name: str = "") -> None:
+        if not leaves:
+            raise ValueError("Cascade needs at least one solver")
+        if reject not in ("verify", "status"):
+            raise ValueError(f"Cascade.reject must be 'verify' or 'status', got {reject!r}")
+        self.leaves, self.reject, self.name = list(leaves), reject, name
+
+    @property
+    def needs_before_scene(self) -> bool:
+        return any(getattr(leaf, "needs_before_scene", False) for leaf in self.leaves)
+
+    def solve(self, instance: Instance, guess: Any, trial: int = 1) -> SolveResult:
+        from bookshelf_env.verify import verify
+
+        wall = solver_time = verify_time = 0.0
+        statuses: list[str] = []
+        verified = False
+        for i, leaf in enumerate(self.leaves):
+            out = leaf.solve(instance, guess, trial=trial)
+            wall += out.wall_time
+            solver_time += out.solver_time
+            statuses.append(out.status)
+            if i == len(self.leaves) - 1:
+                break
+            if self.reject == "status":
+                if out.found:
+                    break
+                continue
+            start = time.perf_counter()
+            verified = out.placement is not None and verify(instance, out.placement).success
+            verify_time += time.perf_counter() - start
+            if verified:
+                break
+        extras = {
+            **out.extras,
+            "mpcc_strategy": self.name,
+            "attempts": len(statuses),
+            "attempt_statuses": statuses,
+            "verify_time": verify_time,
+        }
+        if verified:
+            extras["verify_success"] = True
+        return replace(out, wall_time=wall + verify_time, solver_time=solver_time, extras=extras)
+
+
 class StartedMIQP:
     """The full MIQP (SCIP) from a start: MPCC from ``guess`` → binaries → pinned QP → full start.
 
@@ -79,11 +138,37 @@ class StartedMIQP:
         return self.miqp.solve(instance, start, trial=trial)
 
 
-# ---- factories ----
-def _mpcc() -> Any:
-    from solvers.mpcc import MPCCSolver
+# ---- MPCC strategies: which leaves, in which order, and what rejects a point (issue 15) ----
+MPCC_STRATEGIES: dict[str, str] = {
+    "ipopt": "IPOPT alone (casadi + MUMPS), the paper's rows",
+    "uno": "Uno (filtersqp preset) alone: fast, verifies less",
+    "uno_then_ipopt": "Uno first; IPOPT from the same guess when verify rejects Uno's placement",
+    "uno_then_ipopt_status": "Uno first; IPOPT from the same guess when Uno does not claim success",
+}
+PAPER_STRATEGY = "ipopt"  # the paper's rows (mpcc_zero, mpcc_manual, knn_mpcc) keep IPOPT
+FAST_STRATEGY = "uno_then_ipopt"  # our methods' default (measured in benchmarks/mpcc_strategies.py)
 
-    return MPCCSolver()
+
+def check_strategy(strategy: str) -> str:
+    if strategy not in MPCC_STRATEGIES:
+        raise ValueError(f"unknown MPCC strategy {strategy!r}; known: {sorted(MPCC_STRATEGIES)}")
+    return strategy
+
+
+def mpcc_solver(strategy: str = PAPER_STRATEGY) -> Cascade:
+    """The MPCC as the named strategy: a :class:`Cascade` of MPCC leaves (one leaf for ``ipopt``)."""
+    from solvers.mpcc import MPCCSettings, MPCCSolver
+
+    check_strategy(strategy)
+    ipopt = MPCCSolver() if strategy != "uno" else None
+    uno = MPCCSolver(MPCCSettings(plugin="uno")) if strategy != "ipopt" else None
+    leaves = [leaf for leaf in (uno, ipopt) if leaf is not None]
+    return Cascade(leaves, reject="status" if strategy.endswith("_status") else "verify", name=strategy)
+
+
+# ---- factories ----
+def _mpcc(strategy: str = PAPER_STRATEGY) -> Any:
+    return mpcc_solver(strategy)
 
 
 def constructive(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
@@ -92,19 +177,25 @@ def constructive(*, n_books: int, data: Any = None, learner: Any = None) -> Solv
     return SolverPolicy(ConstructiveSolver(), guess=None, shelf=shelf_for(n_books))
 
 
-def mpcc_zero(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), guess="zero", shelf=shelf_for(n_books))
+def mpcc_zero(
+    *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = PAPER_STRATEGY
+) -> SolverPolicy:
+    return SolverPolicy(_mpcc(mpcc_strategy), guess="zero", shelf=shelf_for(n_books))
 
 
-def mpcc_manual(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), guess="manual", shelf=shelf_for(n_books))
+def mpcc_manual(
+    *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = PAPER_STRATEGY
+) -> SolverPolicy:
+    return SolverPolicy(_mpcc(mpcc_strategy), guess="manual", shelf=shelf_for(n_books))
 
 
-def mpcc_constructive(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+def mpcc_constructive(
+    *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = FAST_STRATEGY
+) -> SolverPolicy:
     from solvers.constructive import ConstructiveProposer
 
     shelf = shelf_for(n_books)
-    return SolverPolicy(_mpcc(), proposer=ConstructiveProposer(shelf), k=1, shelf=shelf)
+    return SolverPolicy(_mpcc(mpcc_strategy), proposer=ConstructiveProposer(shelf), k=1, shelf=shelf)
 
 
 def admm(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
@@ -170,8 +261,23 @@ def _pinned_qp() -> Any:
     return PinnedQP()
 
 
-def knn_mpcc(*, n_books: int, data: Any = None, learner: Any, k: int = 3) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), proposer=learner, k=k, shelf=shelf_for(n_books))
+def knn_mpcc(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = PAPER_STRATEGY
+) -> SolverPolicy:
+    return SolverPolicy(_mpcc(mpcc_strategy), proposer=learner, k=k, shelf=shelf_for(n_books))
+
+
+def knn_learner_duals() -> Any:
+    from learners.knn import KNNConfig, KNNProposer
+
+    return KNNProposer(KNNConfig(target="x", duals=True))
+
+
+def knn_mpcc_fast(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY
+) -> SolverPolicy:
+    """The neighbours' stored primal-dual solutions (x, lam_x, lam_g) as MPCC starts, fast strategy."""
+    return SolverPolicy(_mpcc(mpcc_strategy), proposer=learner, k=k, shelf=shelf_for(n_books))
 
 
 def miqp_from_learner(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
@@ -187,8 +293,10 @@ def knn_miqp_polish(*, n_books: int, data: Any = None, learner: Any, k: int = 10
     )
 
 
-def bc_mpcc(*, n_books: int, data: Any = None, learner: Any, k: int = 3) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), proposer=learner, k=k, shelf=shelf_for(n_books))
+def bc_mpcc(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY
+) -> SolverPolicy:
+    return SolverPolicy(_mpcc(mpcc_strategy), proposer=learner, k=k, shelf=shelf_for(n_books))
 
 
 def bc_direct(*, n_books: int, data: Any = None, learner: Any) -> SolverPolicy:
@@ -299,6 +407,9 @@ BUILTINS: list[dict[str, Any]] = [
            solver="SCIP", needs_before_scene=True),
     _entry("knn_mpcc", "knn_mpcc", "KNN in scaled Θ, the neighbours' solutions as MPCC warm starts, top 3",
            learner="knn_learner_x", solver="IPOPT"),
+    _entry("knn_mpcc_fast", "knn_mpcc_fast",
+           "KNN, the neighbours' stored x and multipliers as primal-dual MPCC starts, Uno then IPOPT (ours)",
+           learner="knn_learner_duals", solver="Uno+IPOPT"),
     _entry("knn_miqp", "miqp_from_learner", "KNN, the neighbours' 130-bit vectors into the pinned QP, top 10",
            learner="knn_learner_binaries", solver="pinned QP"),
     _entry("knn_miqp_polish", "knn_miqp_polish", "knn_miqp, then an exact IPOPT polish, modes fixed (ours)",

@@ -102,17 +102,27 @@ class SolverPolicy:
         claimed = False  # the paper's rule: some candidate's solver status was success
         result: SolveResult | None = None
         candidates = self._candidates(instance)
+        proposal_time = time.perf_counter() - start
+        solve_time = verify_time = 0.0
         accepted = False
         for trial, guess in enumerate(candidates, start=1):
+            t0 = time.perf_counter()
             result = self.solver.solve(instance, guess, trial=trial)
+            t1 = time.perf_counter()
+            inner_verify = float(result.extras.get("verify_time", 0.0))  # a Cascade choosing points
+            solve_time += t1 - t0 - inner_verify
+            verify_time += inner_verify
             solver_time += result.solver_time
             claimed = claimed or result.found
             if self.stop_on == "solver":
                 accepted = result.found
             elif trial == len(candidates) and self.fallback is None:
                 break  # the last candidate is returned whatever verify says: no need to ask it
+            elif result.extras.get("verify_success") is True:
+                accepted = True  # the solver (a Cascade) verified this very placement already
             else:
                 accepted = result.placement is not None and verify(instance, result.placement).success
+                verify_time += time.perf_counter() - t1
             if accepted:
                 break
         fallback_used = False
@@ -122,7 +132,18 @@ class SolverPolicy:
             fallback_used = True
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
             result = SolveResult(False, None, None, "no candidates proposed", trials=0)
-        extras = {**result.extras, "any_claimed": claimed, "fallback_used": fallback_used}
+        extras = {
+            **result.extras,
+            "any_claimed": claimed,
+            "fallback_used": fallback_used,
+            # s per query: proposer, solver calls (backend + Python around it), verifies choosing
+            "time_split": {
+                "proposal": proposal_time,
+                "solve": solve_time,
+                "backend": solver_time,
+                "verify": verify_time,
+            },
+        }
         result = replace(
             result, wall_time=time.perf_counter() - start, solver_time=solver_time, extras=extras
         )
