@@ -38,6 +38,8 @@ class ArrayData:
     theta: np.ndarray
     x: np.ndarray | None = None
     binaries: np.ndarray | None = None
+    lam_x: np.ndarray | None = None  # the MPCC multipliers of x's bounds (primal-dual starts)
+    lam_g: np.ndarray | None = None  # ... and of its constraint rows
     meta: dict[str, Any] = field(default_factory=dict)
 
 

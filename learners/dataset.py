@@ -35,7 +35,7 @@ import numpy as np
 
 from bookshelf_env.generator import TEST_SEED_OFFSET
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the MPCC label's multipliers lam_x, lam_g per row (primal-dual warm starts)
 LABELS = ("mpcc", "miqp")
 # each label source is a policy of the composition layer: the MPCC from the manual guess, or the
 # full MIQP started from that MPCC's solution (policies.pipelines.StartedMIQP)
@@ -184,6 +184,12 @@ def label_instance(
     res = s["label"].solve(instance)
     solve_time = time.perf_counter() - start
     x = res.x if res.x is not None else np.full(n_vars, np.nan)
+    # the MPCC label's multipliers (NaN where the label has none, e.g. the MIQP's or a backend error)
+    n_g = _mpcc_rows(n_books)
+    lam_x = np.asarray(res.extras.get("lam_x", np.full(n_vars, np.nan)), dtype=float)
+    lam_g = np.asarray(res.extras.get("lam_g", np.full(n_g, np.nan)), dtype=float)
+    if label != "mpcc" or lam_x.shape != (n_vars,) or lam_g.shape != (n_g,):
+        lam_x, lam_g = np.full(n_vars, np.nan), np.full(n_g, np.nan)
     if label == "miqp" and res.binaries is not None:
         bits = res.binaries
     elif res.x is not None:
@@ -197,6 +203,8 @@ def label_instance(
         "seed": seed,
         "theta": instance.theta,
         "x": x,
+        "lam_x": lam_x,
+        "lam_g": lam_g,
         "placement": placement,
         "binaries": np.asarray(bits, dtype=np.int8),
         "objective": np.nan if res.objective is None else res.objective,
@@ -217,6 +225,8 @@ COLUMNS = (
     "seed",
     "theta",
     "x",
+    "lam_x",
+    "lam_g",
     "placement",
     "binaries",
     "objective",
@@ -251,6 +261,21 @@ def solve_shard(job: ShardJob) -> tuple[str, int, float]:
     return job.name, len(rows), time.perf_counter() - start
 
 
+_N_ROWS: dict[int, int] = {}
+
+
+def _mpcc_rows(n_books: int) -> int:
+    """Rows of the MPCC's g for N (the length of lam_g): families A, C, E–L plus one per binary."""
+    if n_books not in _N_ROWS:
+        from solvers.model import FAMILIES, BookshelfModel
+
+        model = BookshelfModel(n_books)
+        rows = model.rows(np.zeros(model.layout.n_vars), np.ones(model.theta_size),
+                          [f for f in FAMILIES if f not in ("B", "D")])  # fmt: skip
+        _N_ROWS[n_books] = len(rows) + model.layout.n_binaries
+    return _N_ROWS[n_books]
+
+
 # ---- the driver ----
 def _git_commit() -> str:
     try:
@@ -266,12 +291,17 @@ def _git_commit() -> str:
         return "unknown"
 
 
+def _format_error(where: Path, version: Any) -> DatasetMismatchError:
+    return DatasetMismatchError(
+        f"{where} has dataset format version {version!r}; this code reads version {FORMAT_VERSION} "
+        "(version 2 added the MPCC multipliers lam_x, lam_g per row): regenerate it into a new "
+        f"directory with `python train.py generate --n <rows> --out <new dir>` (do not reuse {where})"
+    )
+
+
 def _check_spec(stored: dict[str, Any], wanted: dict[str, Any], where: Path) -> None:
     if stored.get("format_version") != wanted["format_version"]:
-        raise DatasetMismatchError(
-            f"{where} has dataset format version {stored.get('format_version')!r}; this code reads "
-            f"version {wanted['format_version']}: regenerate it into a new directory"
-        )
+        raise _format_error(where, stored.get("format_version"))
     diff = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
     if diff:
         details = "; ".join(f"{k}: stored {stored.get(k)!r} vs wanted {wanted.get(k)!r}" for k in diff)
@@ -386,8 +416,9 @@ class Dataset:
     def solved(self, size: int | None = None) -> Any:
         """The first ``size`` (default: all) verify-successful rows by seed, as a training set.
 
-        Returns a :class:`learners.base.ArrayData` with ``theta``, ``x``, ``binaries`` and the
-        rows' seeds in ``meta["seeds"]``; it holds fewer than ``size`` rows if the data has fewer.
+        Returns a :class:`learners.base.ArrayData` with ``theta``, ``x``, ``binaries``, the MPCC
+        multipliers ``lam_x``, ``lam_g`` and the rows' seeds in ``meta["seeds"]``; it holds fewer
+        than ``size`` rows if the data has fewer.
         """
         from learners.base import ArrayData
 
@@ -396,6 +427,8 @@ class Dataset:
             theta=self["theta"][keep],
             x=self["x"][keep],
             binaries=self["binaries"][keep],
+            lam_x=self["lam_x"][keep],
+            lam_g=self["lam_g"][keep],
             meta={"seeds": self["seed"][keep]},
         )
 
@@ -420,10 +453,7 @@ def load(
     meta = json.loads(meta_path.read_text())
     spec = meta.get("spec", {})
     if spec.get("format_version") != FORMAT_VERSION:
-        raise DatasetMismatchError(
-            f"{directory} has dataset format version {spec.get('format_version')!r}; this code reads "
-            f"version {FORMAT_VERSION}: regenerate it"
-        )
+        raise _format_error(directory, spec.get("format_version"))
     if expect is not None:
         _check_spec(spec, expect.spec(), directory)
     cfg = GenerationConfig(

@@ -23,6 +23,7 @@ from scipy.spatial import cKDTree
 from bookshelf_env.geometry import n_books_from_theta
 from learners.base import (
     ArtifactMeta,
+    _column,
     check_theta,
     load_artifact,
     save_artifact,
@@ -40,6 +41,9 @@ class KNNConfig:
     target: str = "x"  # "x": continuous solutions; "binaries": binary vectors
     scaling: str = "standard"  # "standard": Θ / its training std; "raw": the paper's plain Θ
     search: str = "auto"  # "auto", "brute" (one mat-vec over the library) or "kdtree"
+    # target "x" only: also store each row's MPCC multipliers (data columns lam_x, lam_g) and propose
+    # {"x", "lam_x", "lam_g"} mappings, primal-dual starts for solvers.mpcc.MPCCSolver
+    duals: bool = False
 
     def __post_init__(self) -> None:
         if self.target not in ("x", "binaries"):
@@ -48,6 +52,8 @@ class KNNConfig:
             raise ValueError(f"KNNConfig.scaling must be 'standard' or 'raw', got {self.scaling!r}")
         if self.search not in ("auto", "brute", "kdtree"):
             raise ValueError(f"KNNConfig.search must be 'auto', 'brute' or 'kdtree', got {self.search!r}")
+        if self.duals and self.target != "x":
+            raise ValueError("KNNConfig.duals needs target='x' (multipliers belong to the MPCC's x)")
 
 
 class KNNProposer:
@@ -61,6 +67,7 @@ class KNNProposer:
         self.library_: np.ndarray | None = None  # training Θ / scale_, one row per instance
         self.targets_: np.ndarray | None = None
         self._tree: cKDTree | None = None
+        self.widths_: tuple[int, ...] = ()  # duals: the widths of x, lam_x, lam_g in a target row
 
     def fit(self, data: Any) -> KNNProposer:
         theta, targets = training_arrays(data, self.config.target)
@@ -72,7 +79,26 @@ class KNNProposer:
             self.scale_ = np.ones(theta.shape[1])
         self._index(theta / self.scale_)
         self.targets_ = targets.astype(np.int8) if self.config.target == "binaries" else targets
+        self.widths_ = (targets.shape[1],)
+        if self.config.duals:
+            lams = [_column(data, name) for name in ("lam_x", "lam_g")]
+            if any(lam is None for lam in lams):
+                raise ValueError(
+                    "KNNConfig(duals=True) needs training data with lam_x and lam_g columns (a dataset "
+                    "of format version 2: regenerate it with `python train.py generate`)"
+                )
+            lams = [np.asarray(lam, dtype=float).reshape(len(targets), -1) for lam in lams]
+            if not all(np.all(np.isfinite(lam)) for lam in lams):
+                raise ValueError("training data holds rows without multipliers (NaN lam_x / lam_g)")
+            self.widths_ = (targets.shape[1], lams[0].shape[1], lams[1].shape[1])
+            self.targets_ = np.hstack([targets, *lams])
         return self
+
+    def _candidate(self, row: np.ndarray) -> Any:
+        if not self.config.duals:
+            return row.copy()
+        a, b = self.widths_[0], self.widths_[0] + self.widths_[1]
+        return {"x": row[:a].copy(), "lam_x": row[a:b].copy(), "lam_g": row[b:].copy()}
 
     def _index(self, scaled: np.ndarray) -> None:
         self.library_ = np.ascontiguousarray(scaled, dtype=np.float64)
@@ -101,8 +127,9 @@ class KNNProposer:
         if self.library_ is None:
             raise RuntimeError("KNNProposer is not fitted: call fit(data) or KNNProposer.load(path)")
 
-    def propose(self, theta: np.ndarray, k: int) -> list[np.ndarray]:
-        """The k nearest training solutions, nearest first, duplicates dropped."""
+    def propose(self, theta: np.ndarray, k: int) -> list[Any]:
+        """The k nearest training solutions, nearest first, duplicates dropped (with ``duals``:
+        mappings with ``x``, ``lam_x``, ``lam_g``)."""
         self._check_fitted()
         if not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"k must be an int >= 1, got {k!r}")
@@ -117,7 +144,7 @@ class KNNProposer:
                 key = self.targets_[i].tobytes()
                 if key not in seen:
                     seen.add(key)
-                    out.append(self.targets_[i].copy())
+                    out.append(self._candidate(self.targets_[i]))
                 if len(out) == k:
                     return out
             if ask >= n:
@@ -141,7 +168,12 @@ class KNNProposer:
         save_artifact(
             path,
             meta,
-            {"theta": self.library_ * self.scale_, "scale": self.scale_, "targets": self.targets_},
+            {
+                "theta": self.library_ * self.scale_,
+                "scale": self.scale_,
+                "targets": self.targets_,
+                "widths": self.widths_,
+            },
         )
 
     @classmethod
@@ -151,4 +183,5 @@ class KNNProposer:
         proposer.scale_ = state["scale"]
         proposer._index(state["theta"] / state["scale"])
         proposer.targets_ = state["targets"]
+        proposer.widths_ = tuple(state.get("widths", (state["targets"].shape[1],)))
         return proposer
