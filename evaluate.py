@@ -34,7 +34,7 @@ from tqdm import tqdm
 from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_instance, verify
 from policies import available_policies, fitted_learner, make_policy, policy_spec
 from policies.cli import add_dataclass_arguments, dataclass_values
-from policies.registry import PolicySpec, add_spec
+from policies.registry import PolicySpec, add_spec, takes_option
 from solvers.result import SolveResult
 
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
@@ -75,6 +75,14 @@ class Args:
         default=False, metadata={"help": "20 instances, 100 training instances, the quick methods"}
     )
     pictures: int = field(default=3, metadata={"help": "solved shelves drawn per method"})
+    mpcc_strategy: str = field(
+        default="",
+        metadata={
+            "help": "MPCC strategy of every MPCC method (policies.pipelines.MPCC_STRATEGIES: ipopt, uno, "
+            "uno_then_ipopt, ...); empty: each method's default (the paper's rows: ipopt). Records "
+            "carry it; use a separate --out per strategy (results.jsonl resumes by method and seed)"
+        },
+    )
     summary_only: bool = field(
         default=False, metadata={"help": "no solving: summarise what results.jsonl in --out holds"}
     )
@@ -88,6 +96,10 @@ class Args:
             raise ValueError("--n-test, --jobs and --n-books must be >= 1")
         if any(s < 1 for s in self.sizes):
             raise ValueError(f"--sizes must be positive, got {self.sizes}")
+        if self.mpcc_strategy:
+            from policies.pipelines import check_strategy
+
+            check_strategy(self.mpcc_strategy)
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -157,6 +169,8 @@ def record(method: str, size: int, seed: int, inst: Instance, result: SolveResul
         "solver_time_s": result.solver_time,
         "trials": result.trials,
         "solver": solver,
+        "mpcc_strategy": result.extras.get("mpcc_strategy"),  # None for methods without an MPCC
+        "time_split_s": result.extras.get("time_split"),
         "violations": [] if verdict is None else [str(v) for v in verdict.violations],
     }
 
@@ -185,7 +199,10 @@ def policy_for(args: Args, method: str, size: int):
             have = path is not None and (path / "meta.json").exists()
             data = None if have else training_data(args, size)
             learner = fitted_learner(method, data, path, n_books=args.n_books)
-        _POLICIES[key] = make_policy(method, n_books=args.n_books, learner=learner)
+        options = {}
+        if args.mpcc_strategy and takes_option(method, "mpcc_strategy"):
+            options["mpcc_strategy"] = args.mpcc_strategy
+        _POLICIES[key] = make_policy(method, n_books=args.n_books, learner=learner, **options)
     return _POLICIES[key]
 
 

@@ -226,3 +226,9 @@ def make_policy(
     except TypeError as e:
         raise ValueError(f"policy {name!r} does not take the options {sorted(options)}: {e}") from e
     return factory(n_books=n_books, data=data, learner=learner, **options)
+
+
+def takes_option(name: str, option: str) -> bool:
+    """Whether the factory of policy ``name`` takes the keyword ``option`` (e.g. ``"mpcc_strategy"``)."""
+    params = inspect.signature(resolve(policy_spec(name).factory)).parameters
+    return option in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
