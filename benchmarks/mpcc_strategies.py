@@ -35,14 +35,23 @@ from policies.pipelines import MPCC_STRATEGIES
 VARIANTS = (
     "mpcc_manual:ipopt",
     "mpcc_manual:uno_then_ipopt",
+    "mpcc_manual:uno_then_ipopt_capped",
     "mpcc_constructive:ipopt",
+    "mpcc_constructive:uno",
     "mpcc_constructive:uno_then_ipopt",
     "mpcc_constructive:uno_then_ipopt_status",
-    "mpcc_constructive:uno",
+    "mpcc_constructive:uno_then_ipopt_capped",
     "knn_mpcc:ipopt",
     "knn_mpcc:uno_then_ipopt",
+    "knn_mpcc:uno_rounds_then_ipopt_capped",
     "knn_mpcc_fast:ipopt",
     "knn_mpcc_fast:uno_then_ipopt",
+    "knn_mpcc_fast:uno_then_ipopt_capped",
+    "knn_mpcc_fast:uno_rounds_then_ipopt",
+    "knn_mpcc_fast:uno_rounds_then_ipopt_capped",
+    "bc_mpcc:ipopt",
+    "bc_mpcc:uno_then_ipopt",
+    "bc_mpcc:uno_rounds_then_ipopt_capped",
 )
 
 
@@ -90,7 +99,14 @@ def build(args: Args) -> dict[str, object]:
                 data = load(args.data).solved(args.size)
                 if len(data.theta) < args.size:
                     raise SystemExit(f"{args.data} has {len(data.theta)} solved rows, fewer than {args.size}")
-                learners[method] = resolve(policy_spec(method).learner)().fit(data)
+                spec = policy_spec(method)
+                if spec.cache is not None:  # slow to fit (BC): cached beside the data, as evaluate.py does
+                    from policies import fitted_learner
+
+                    path = args.data.parent / "learners" / f"{spec.cache}_n3_{args.size}"
+                    learners[method] = fitted_learner(method, data, path, n_books=3)
+                else:
+                    learners[method] = resolve(spec.learner)().fit(data)
             learner = learners[method]
         policies[v] = make_policy(method, learner=learner, mpcc_strategy=strategy)
     return policies

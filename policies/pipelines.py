@@ -139,14 +139,25 @@ class StartedMIQP:
 
 
 # ---- MPCC strategies: which leaves, in which order, and what rejects a point (issue 15) ----
+# the iteration cap of the *_capped strategies, from the measured distributions (60 test instances,
+# benchmarks/mpcc_strategies.py): IPOPT solves that verified took at most 79 iterations from the
+# manual guess, 70 from the constructive one, 117 from a neighbour's primal-dual start (p99 117);
+# Uno's verified solves at most 140; failed IPOPT solves averaged ~200 and ran up to 1000
+ITERATION_CAP = 150
+UNO_ITERATION_CAP = 60
 MPCC_STRATEGIES: dict[str, str] = {
     "ipopt": "IPOPT alone (casadi + MUMPS), the paper's rows",
     "uno": "Uno (filtersqp preset) alone: fast, verifies less",
     "uno_then_ipopt": "Uno first; IPOPT from the same guess when verify rejects Uno's placement",
     "uno_then_ipopt_status": "Uno first; IPOPT from the same guess when Uno does not claim success",
+    "uno_then_ipopt_capped": f"uno_then_ipopt with both backends capped at {ITERATION_CAP} iterations",
+    "uno_rounds_then_ipopt": "Uno over every candidate first; IPOPT over them only if Uno had none verified",
+    "uno_rounds_then_ipopt_capped": f"uno_rounds_then_ipopt, both capped at {ITERATION_CAP} iterations",
 }
 PAPER_STRATEGY = "ipopt"  # the paper's rows (mpcc_zero, mpcc_manual, knn_mpcc) keep IPOPT
-FAST_STRATEGY = "uno_then_ipopt"  # our methods' default (measured in benchmarks/mpcc_strategies.py)
+# our methods' defaults, measured side by side in benchmarks/mpcc_strategies.py (BENCHMARKS.md):
+FAST_STRATEGY = "uno_then_ipopt"  # one candidate (mpcc_constructive)
+FAST_STRATEGY_TOP_K = "uno_rounds_then_ipopt_capped"  # a learner's top k (knn_mpcc_fast, bc_mpcc)
 
 
 def check_strategy(strategy: str) -> str:
@@ -160,10 +171,22 @@ def mpcc_solver(strategy: str = PAPER_STRATEGY) -> Cascade:
     from solvers.mpcc import MPCCSettings, MPCCSolver
 
     check_strategy(strategy)
-    ipopt = MPCCSolver() if strategy != "uno" else None
-    uno = MPCCSolver(MPCCSettings(plugin="uno")) if strategy != "ipopt" else None
+    cap = ITERATION_CAP if strategy.endswith("_capped") else MPCCSettings().max_iter
+    ipopt = MPCCSolver(MPCCSettings(max_iter=cap)) if strategy != "uno" else None
+    uno_cap = UNO_ITERATION_CAP if strategy.endswith("_capped") else MPCCSettings().max_iter
+    uno = MPCCSolver(MPCCSettings(plugin="uno", max_iter=uno_cap)) if strategy != "ipopt" else None
     leaves = [leaf for leaf in (uno, ipopt) if leaf is not None]
     return Cascade(leaves, reject="status" if strategy.endswith("_status") else "verify", name=strategy)
+
+
+def mpcc_policy(strategy: str, shelf: Any, **policy: Any) -> SolverPolicy:
+    """A SolverPolicy over the MPCC as ``strategy``: one cascade per candidate, or (``uno_rounds_*``)
+    a round of Uno over every candidate, then a round of IPOPT over them (``SolverPolicy.then``)."""
+    if check_strategy(strategy).startswith("uno_rounds"):
+        both = mpcc_solver(strategy.replace("uno_rounds", "uno"))
+        uno, ipopt = (Cascade([leaf], name=strategy) for leaf in both.leaves)
+        return SolverPolicy(uno, shelf=shelf, then=(ipopt,), **policy)
+    return SolverPolicy(mpcc_solver(strategy), shelf=shelf, **policy)
 
 
 # ---- factories ----
@@ -180,13 +203,13 @@ def constructive(*, n_books: int, data: Any = None, learner: Any = None) -> Solv
 def mpcc_zero(
     *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = PAPER_STRATEGY
 ) -> SolverPolicy:
-    return SolverPolicy(_mpcc(mpcc_strategy), guess="zero", shelf=shelf_for(n_books))
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), guess="zero")
 
 
 def mpcc_manual(
     *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = PAPER_STRATEGY
 ) -> SolverPolicy:
-    return SolverPolicy(_mpcc(mpcc_strategy), guess="manual", shelf=shelf_for(n_books))
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), guess="manual")
 
 
 def mpcc_constructive(
@@ -195,7 +218,7 @@ def mpcc_constructive(
     from solvers.constructive import ConstructiveProposer
 
     shelf = shelf_for(n_books)
-    return SolverPolicy(_mpcc(mpcc_strategy), proposer=ConstructiveProposer(shelf), k=1, shelf=shelf)
+    return mpcc_policy(mpcc_strategy, shelf, proposer=ConstructiveProposer(shelf), k=1)
 
 
 def admm(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
@@ -264,7 +287,7 @@ def _pinned_qp() -> Any:
 def knn_mpcc(
     *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = PAPER_STRATEGY
 ) -> SolverPolicy:
-    return SolverPolicy(_mpcc(mpcc_strategy), proposer=learner, k=k, shelf=shelf_for(n_books))
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
 
 
 def knn_learner_duals() -> Any:
@@ -274,10 +297,10 @@ def knn_learner_duals() -> Any:
 
 
 def knn_mpcc_fast(
-    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY_TOP_K
 ) -> SolverPolicy:
     """The neighbours' stored primal-dual solutions (x, lam_x, lam_g) as MPCC starts, fast strategy."""
-    return SolverPolicy(_mpcc(mpcc_strategy), proposer=learner, k=k, shelf=shelf_for(n_books))
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
 
 
 def miqp_from_learner(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
@@ -294,9 +317,9 @@ def knn_miqp_polish(*, n_books: int, data: Any = None, learner: Any, k: int = 10
 
 
 def bc_mpcc(
-    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY_TOP_K
 ) -> SolverPolicy:
-    return SolverPolicy(_mpcc(mpcc_strategy), proposer=learner, k=k, shelf=shelf_for(n_books))
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
 
 
 def bc_direct(*, n_books: int, data: Any = None, learner: Any) -> SolverPolicy:
@@ -409,7 +432,7 @@ BUILTINS: list[dict[str, Any]] = [
            learner="knn_learner_x", solver="IPOPT"),
     _entry("knn_mpcc_fast", "knn_mpcc_fast",
            "KNN, the neighbours' stored x and multipliers as primal-dual MPCC starts, Uno then IPOPT (ours)",
-           learner="knn_learner_duals", solver="Uno+IPOPT"),
+           learner="knn_learner_duals", solver="Uno+IPOPT"),  # Uno over the top 3, then capped IPOPT
     _entry("knn_miqp", "miqp_from_learner", "KNN, the neighbours' 130-bit vectors into the pinned QP, top 10",
            learner="knn_learner_binaries", solver="pinned QP"),
     _entry("knn_miqp_polish", "knn_miqp_polish", "knn_miqp, then an exact IPOPT polish, modes fixed (ours)",

@@ -48,6 +48,10 @@ class SolverPolicy:
             ``bookshelf_env.verify`` accepts; ``"solver"`` at the first the solver calls found
             (the paper's rule). Either way the wall time covers the proposal, every solve and
             every verification up to the stop.
+        then: further rounds: solvers that each try every candidate again, in order, after the
+            previous round's solver had none accepted (e.g. Uno over the top k, then IPOPT over
+            them). ``trials`` then counts the (candidate, round) attempts up to the returned one:
+            candidate i of round r reports (r − 1)·k + i; ``extras["round"]`` is r.
         fallback: an optional last resort, a solver called as ``fallback.solve(instance, None,
             trial)`` when no candidate was accepted (e.g. the constructive placement, which
             succeeds on every generated instance). Its use is counted as a trial and reported in
@@ -63,6 +67,7 @@ class SolverPolicy:
         shelf: Shelf | None = None,
         stop_on: str = "verify",
         fallback: Solver | None = None,
+        then: Sequence[Solver] = (),
     ) -> None:
         if not isinstance(k, int) or k < 1:
             raise ValueError(f"SolverPolicy.k must be an int >= 1, got {k!r}")
@@ -72,13 +77,15 @@ class SolverPolicy:
         self.solver, self.guess, self.proposer, self.k = solver, guess, proposer, k
         self.shelf = shelf or Shelf()
         self.fallback = fallback
+        self.then = tuple(then)
         self.last_result: SolveResult | None = None
 
     @property
     def needs_before_scene(self) -> bool:
         """True when the guess (or the solver) reads privileged information: the before-scene."""
         manual = self.proposer is None and isinstance(self.guess, str) and self.guess == "manual"
-        return manual or bool(getattr(self.solver, "needs_before_scene", False))
+        solvers = (self.solver, *self.then)
+        return manual or any(bool(getattr(s, "needs_before_scene", False)) for s in solvers)
 
     needs_instance = needs_before_scene  # the name predict's callers used before
 
@@ -105,9 +112,12 @@ class SolverPolicy:
         proposal_time = time.perf_counter() - start
         solve_time = verify_time = 0.0
         accepted = False
-        for trial, guess in enumerate(candidates, start=1):
+        round_: int | None = None
+        attempts = [(r, s, guess) for r, s in enumerate((self.solver, *self.then), 1) for guess in candidates]
+        for trial, (stage, solver, guess) in enumerate(attempts, start=1):
+            round_ = stage
             t0 = time.perf_counter()
-            result = self.solver.solve(instance, guess, trial=trial)
+            result = solver.solve(instance, guess, trial=trial)
             t1 = time.perf_counter()
             inner_verify = float(result.extras.get("verify_time", 0.0))  # a Cascade choosing points
             solve_time += t1 - t0 - inner_verify
@@ -116,7 +126,7 @@ class SolverPolicy:
             claimed = claimed or result.found
             if self.stop_on == "solver":
                 accepted = result.found
-            elif trial == len(candidates) and self.fallback is None:
+            elif trial == len(attempts) and self.fallback is None:
                 break  # the last candidate is returned whatever verify says: no need to ask it
             elif result.extras.get("verify_success") is True:
                 accepted = True  # the solver (a Cascade) verified this very placement already
@@ -127,7 +137,7 @@ class SolverPolicy:
                 break
         fallback_used = False
         if not accepted and self.fallback is not None:
-            result = self.fallback.solve(instance, None, trial=len(candidates) + 1)
+            result = self.fallback.solve(instance, None, trial=len(attempts) + 1)
             solver_time += result.solver_time
             fallback_used = True
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
@@ -136,6 +146,7 @@ class SolverPolicy:
             **result.extras,
             "any_claimed": claimed,
             "fallback_used": fallback_used,
+            "round": None if fallback_used else round_,
             # s per query: proposer, solver calls (backend + Python around it), verifies choosing
             "time_split": {
                 "proposal": proposal_time,

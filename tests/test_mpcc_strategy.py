@@ -120,6 +120,30 @@ def test_solver_policy_counts_candidates_not_attempts():
     assert res.extras["time_split"]["verify"] > 0
 
 
+def test_rounds_try_every_candidate_with_the_first_solver_before_the_second():
+    from policies import SolverPolicy
+
+    inst = easy_instance()
+    good = np.vstack([inst.stored_poses, [60.0, inst.in_hand.height / 2, 0.0]])
+    bad = np.vstack([inst.stored_poses, inst.stored_poses[:1]])
+
+    class Proposer:
+        def propose(self, theta, k):
+            return ["a", "b", "c"][:k]
+
+    first, second = Scripted(bad), Scripted(good)
+    res = SolverPolicy(first, proposer=Proposer(), k=3, then=(second,)).solve(inst)
+    assert [g for g, _ in first.calls] == ["a", "b", "c"] and second.calls == [("a", 4)]
+    assert res.placement is good and res.trials == 4 and res.extras["round"] == 2
+    # the named strategy builds exactly that: Uno over the top k, then (capped) IPOPT
+    policy = make_policy("knn_mpcc_fast", learner=KNNProposer(KNNConfig(duals=True)).fit(_tiny_data()))
+    assert (
+        policy.solver.leaves[0].settings.plugin == "uno"
+        and policy.then[0].leaves[0].settings.plugin == "ipopt"
+    )
+    assert policy.then[0].leaves[0].settings.max_iter < 1000 and policy.solver.name.startswith("uno_rounds")
+
+
 def test_real_cascade_runs_ipopt_from_the_same_guess_when_uno_is_rejected():
     """On a real instance where Uno's point fails verify, IPOPT is called from the same guess."""
     solver = mpcc_solver("uno_then_ipopt")
