@@ -12,6 +12,8 @@ failed single-candidate solves (the numbers behind an iteration cap), and the ma
 
     PYTHONPATH=. python benchmarks/mpcc_strategies.py --n-test 60
     PYTHONPATH=. python benchmarks/mpcc_strategies.py --n-test 400 --data runs/data/n3_mpcc --size 1000
+    PYTHONPATH=. python benchmarks/mpcc_strategies.py --n-test 60 --variants bc_mpcc:ipopt \
+        bc_mpcc:uno_then_ipopt bc_mpcc:uno_rounds_then_ipopt_capped   # BC (fitted once, cached)
 """
 
 from __future__ import annotations
@@ -49,9 +51,6 @@ VARIANTS = (
     "knn_mpcc_fast:uno_then_ipopt_capped",
     "knn_mpcc_fast:uno_rounds_then_ipopt",
     "knn_mpcc_fast:uno_rounds_then_ipopt_capped",
-    "bc_mpcc:ipopt",
-    "bc_mpcc:uno_then_ipopt",
-    "bc_mpcc:uno_rounds_then_ipopt_capped",
 )
 
 

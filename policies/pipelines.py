@@ -1,11 +1,14 @@
 """The built-in policies: every pipeline (proposer → solver → repair/polish → fallback) in one place.
 
 Each factory has the registry's signature ``(*, n_books, data, learner, **options) -> SolverPolicy``
-and builds leaves of :mod:`solvers` and :mod:`learners`; the two composite solvers here chain
-leaves (a solver never builds another):
+and builds leaves of :mod:`solvers` and :mod:`learners`; the composite solvers here chain
+leaves (a solver never builds another); :func:`mpcc_policy` builds an MPCC method for a named
+strategy (:data:`MPCC_STRATEGIES`, selectable per method with ``mpcc_strategy=``):
 
 - :class:`Chained`: a second solver started from the first one's solution vector (the pinned QP
   then the exact IPOPT polish with the modes fixed);
+- :class:`Cascade`: leaves tried in order on the same guess until one's point is not rejected (the
+  MPCC strategies of issue 15: Uno first, IPOPT when verify rejects Uno's placement);
 - :class:`StartedMIQP`: the full MIQP started from the MPCC's solution, mapped to binaries and
   completed by the pinned QP into a full MIQP start (without a start SCIP found nothing in 60 s).
 
@@ -157,7 +160,9 @@ MPCC_STRATEGIES: dict[str, str] = {
 PAPER_STRATEGY = "ipopt"  # the paper's rows (mpcc_zero, mpcc_manual, knn_mpcc) keep IPOPT
 # our methods' defaults, measured side by side in benchmarks/mpcc_strategies.py (BENCHMARKS.md):
 FAST_STRATEGY = "uno_then_ipopt"  # one candidate (mpcc_constructive)
-FAST_STRATEGY_TOP_K = "uno_rounds_then_ipopt_capped"  # a learner's top k (knn_mpcc_fast, bc_mpcc)
+FAST_STRATEGY_TOP_K = "uno_rounds_then_ipopt_capped"  # a learner's top k (knn_mpcc_fast)
+# bc_mpcc keeps "ipopt": from behaviour cloning's regressed x Uno is slower, not faster (20 test
+# instances: mean 351 ms ipopt, 890 ms uno_then_ipopt, 282 ms rounds but median 95 → 195 ms)
 
 
 def check_strategy(strategy: str) -> str:
@@ -317,7 +322,7 @@ def knn_miqp_polish(*, n_books: int, data: Any = None, learner: Any, k: int = 10
 
 
 def bc_mpcc(
-    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY_TOP_K
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = PAPER_STRATEGY
 ) -> SolverPolicy:
     return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
 
@@ -431,8 +436,8 @@ BUILTINS: list[dict[str, Any]] = [
     _entry("knn_mpcc", "knn_mpcc", "KNN in scaled Θ, the neighbours' solutions as MPCC warm starts, top 3",
            learner="knn_learner_x", solver="IPOPT"),
     _entry("knn_mpcc_fast", "knn_mpcc_fast",
-           "KNN, the neighbours' stored x and multipliers as primal-dual MPCC starts, Uno then IPOPT (ours)",
-           learner="knn_learner_duals", solver="Uno+IPOPT"),  # Uno over the top 3, then capped IPOPT
+           "KNN's top 3 stored x + multipliers as primal-dual MPCC starts: Uno over them, then capped IPOPT (ours)",
+           learner="knn_learner_duals", solver="Uno+IPOPT"),
     _entry("knn_miqp", "miqp_from_learner", "KNN, the neighbours' 130-bit vectors into the pinned QP, top 10",
            learner="knn_learner_binaries", solver="pinned QP"),
     _entry("knn_miqp_polish", "knn_miqp_polish", "knn_miqp, then an exact IPOPT polish, modes fixed (ours)",

@@ -5,9 +5,12 @@ mode binaries relaxed to z ∈ [0, 1]. Objective: f(x; Θ) of §4. Constraints: 
 with its exact bilinear terms (r00² + r10² = 1, ||a_j|| = 1, a_jᵀv ≤ / = b_j), Σ z = 1 per book,
 the big-M mode rows, and the complementarity z (1 − z) ≤ ε (ε = 1e-8) that pushes z to {0, 1}.
 B and D are variable bounds. Backend: casadi ``nlpsol``, IPOPT with MUMPS by default (the paper
-used KNITRO); any casadi NLP plugin can be named. The NLP is built once per (N, shelf) with Θ as
+used KNITRO); any casadi NLP plugin can be named, ``"uno"`` with quiet filtersqp defaults (3–4×
+faster per solve here, verifies less often: chaining it with IPOPT is the composition layer's
+job, ``policies.pipelines.MPCC_STRATEGIES``). The NLP is built once per (N, shelf) with Θ as
 its parameter p, then re-solved for each instance from a new initial guess (zero, manual, a
-placement, a stored x, or a previous SolveResult). A SolveResult carries its multipliers: with
+placement, a stored x, a previous SolveResult, or a mapping ``{"x", "lam_x", "lam_g"}`` such as a
+stored dataset row). A SolveResult (or such a mapping) carries multipliers: with
 IPOPT it is solved by a second NLP built with ``warm_start_options`` (primal-dual warm start,
 small μ0), which from an instance's own optimum converges in a few iterations.
 
