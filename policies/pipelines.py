@@ -436,7 +436,7 @@ BUILTINS: list[dict[str, Any]] = [
     _entry("knn_mpcc", "knn_mpcc", "KNN in scaled Θ, the neighbours' solutions as MPCC warm starts, top 3",
            learner="knn_learner_x", solver="IPOPT"),
     _entry("knn_mpcc_fast", "knn_mpcc_fast",
-           "KNN's top 3 stored x + multipliers as primal-dual MPCC starts: Uno over them, then capped IPOPT (ours)",
+           "KNN's top 3 stored x + multipliers as primal-dual starts; Uno on them, then capped IPOPT, ours",
            learner="knn_learner_duals", solver="Uno+IPOPT"),
     _entry("knn_miqp", "miqp_from_learner", "KNN, the neighbours' 130-bit vectors into the pinned QP, top 10",
            learner="knn_learner_binaries", solver="pinned QP"),
