@@ -142,10 +142,12 @@ class StartedMIQP:
 
 
 # ---- MPCC strategies: which leaves, in which order, and what rejects a point (issue 15) ----
-# the iteration cap of the *_capped strategies, from the measured distributions (60 test instances,
-# benchmarks/mpcc_strategies.py): IPOPT solves that verified took at most 79 iterations from the
-# manual guess, 70 from the constructive one, 117 from a neighbour's primal-dual start (p99 117);
-# Uno's verified solves at most 140; failed IPOPT solves averaged ~200 and ran up to 1000
+# the iteration caps of the *_capped strategies, chosen from measured distributions (60 test
+# instances, benchmarks/mpcc_strategies.py): IPOPT solves that verified took at most 79 iterations
+# from the manual guess, 70 from the constructive one, 117 from a neighbour's primal-dual start;
+# Uno's verified solves p90 28, at most 140; failed IPOPT solves averaged ~200 (up to 1000). On 400
+# instances verified IPOPT solves reach 101 (manual), 114 (constructive), 335 (neighbour, p99 211):
+# a capped route loses such a candidate, and on those 400 lost no verified success (BENCHMARKS.md)
 ITERATION_CAP = 150
 UNO_ITERATION_CAP = 60
 MPCC_STRATEGIES: dict[str, str] = {
@@ -159,7 +161,7 @@ MPCC_STRATEGIES: dict[str, str] = {
 }
 PAPER_STRATEGY = "ipopt"  # the paper's rows (mpcc_zero, mpcc_manual, knn_mpcc) keep IPOPT
 # our methods' defaults, measured side by side in benchmarks/mpcc_strategies.py (BENCHMARKS.md):
-FAST_STRATEGY = "uno_then_ipopt"  # one candidate (mpcc_constructive)
+FAST_STRATEGY = "uno_then_ipopt_capped"  # one candidate (mpcc_constructive)
 FAST_STRATEGY_TOP_K = "uno_rounds_then_ipopt_capped"  # a learner's top k (knn_mpcc_fast)
 # bc_mpcc keeps "ipopt": from behaviour cloning's regressed x Uno is slower, not faster (20 test
 # instances: mean 351 ms ipopt, 890 ms uno_then_ipopt, 282 ms rounds but median 95 → 195 ms)
@@ -425,8 +427,9 @@ BUILTINS: list[dict[str, Any]] = [
            solver="IPOPT"),
     _entry("mpcc_manual", "mpcc_manual", "MPCC from the before-scene, the paper's manual guess",
            solver="IPOPT", needs_before_scene=True),
-    _entry("mpcc_constructive", "mpcc_constructive", "MPCC from the constructive placement (ours; Θ only)",
-           solver="IPOPT"),
+    _entry("mpcc_constructive", "mpcc_constructive",
+           "MPCC from the constructive placement (ours; Θ only): Uno, then capped IPOPT if verify rejects",
+           solver="Uno+IPOPT"),
     _entry("admm", "admm", "ADMM between a SCIP MIQP block and an IPOPT NLP block, manual guess",
            solver="SCIP+IPOPT", needs_before_scene=True),
     _entry("bonmin", "bonmin", "the exact MIBLP in casadi's Bonmin (B-BB), manual guess",

@@ -60,6 +60,12 @@ def test_paper_rows_keep_ipopt_and_every_strategy_is_recorded():
         assert res.extras["backend"] in ("ipopt", "uno")
 
 
+def test_our_methods_default_to_the_measured_fast_strategies():
+    assert make_policy("mpcc_constructive").solver.name == "uno_then_ipopt_capped"
+    learner = KNNProposer(KNNConfig(duals=True)).fit(_tiny_data())
+    assert make_policy("knn_mpcc_fast", learner=learner).solver.name == "uno_rounds_then_ipopt_capped"
+
+
 def test_uno_plugin_is_quiet_and_solves_an_easy_scene(capfd):
     res = MPCCSolver(MPCCSettings(plugin="uno")).solve(easy_instance(), "theta")
     assert res.found and res.extras["backend"] == "uno" and verify(easy_instance(), res.placement).success
