@@ -163,8 +163,9 @@ PAPER_STRATEGY = "ipopt"  # the paper's rows (mpcc_zero, mpcc_manual, knn_mpcc) 
 # our methods' defaults, measured side by side in benchmarks/mpcc_strategies.py (BENCHMARKS.md):
 FAST_STRATEGY = "uno_then_ipopt_capped"  # one candidate (mpcc_constructive)
 FAST_STRATEGY_TOP_K = "uno_rounds_then_ipopt_capped"  # a learner's top k (knn_mpcc_fast)
-# bc_mpcc keeps "ipopt": from behaviour cloning's regressed x Uno is slower, not faster (20 test
-# instances: mean 351 ms ipopt, 890 ms uno_then_ipopt, 282 ms rounds but median 95 → 195 ms)
+# bc_mpcc keeps "ipopt": from behaviour cloning's regressed x Uno is slower, not faster (60 test
+# instances: verified 46 / 46 / 44 / 44, median 101 / 182 / 188 / 139 ms for ipopt / uno_then_ipopt /
+# uno_rounds_then_ipopt_capped / uno_then_ipopt_capped)
 
 
 def check_strategy(strategy: str) -> str:
