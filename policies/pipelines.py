@@ -1,11 +1,14 @@
 """The built-in policies: every pipeline (proposer → solver → repair/polish → fallback) in one place.
 
 Each factory has the registry's signature ``(*, n_books, data, learner, **options) -> SolverPolicy``
-and builds leaves of :mod:`solvers` and :mod:`learners`; the two composite solvers here chain
-leaves (a solver never builds another):
+and builds leaves of :mod:`solvers` and :mod:`learners`; the composite solvers here chain
+leaves (a solver never builds another); :func:`mpcc_policy` builds an MPCC method for a named
+strategy (:data:`MPCC_STRATEGIES`, selectable per method with ``mpcc_strategy=``):
 
 - :class:`Chained`: a second solver started from the first one's solution vector (the pinned QP
   then the exact IPOPT polish with the modes fixed);
+- :class:`Cascade`: leaves tried in order on the same guess until one's point is not rejected (the
+  MPCC strategies of issue 15: Uno first, IPOPT when verify rejects Uno's placement);
 - :class:`StartedMIQP`: the full MIQP started from the MPCC's solution, mapped to binaries and
   completed by the pinned QP into a full MIQP start (without a start SCIP found nothing in 60 s).
 
@@ -15,6 +18,7 @@ leaves (a solver never builds another):
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Any
 
@@ -48,6 +52,64 @@ class Chained:
         )
 
 
+class Cascade:
+    """Leaves tried in order on the same guess; the first whose point is not rejected is the answer.
+
+    ``reject="verify"`` (default): a point is rejected when ``bookshelf_env.verify`` does not accept
+    its placement (the issue 15 measurement's rule); ``"status"``: when the leaf does not claim
+    success (``found``), no verify inside. The last leaf's result is returned whatever it is. One
+    call is one candidate: ``trials`` stays the caller's ``trial`` (inner attempts are
+    ``extras["attempts"]``, their statuses ``extras["attempt_statuses"]``). Times add up every
+    attempt; the verify time spent choosing is ``extras["verify_time"]``; a result this cascade
+    verified carries ``extras["verify_success"] = True``, so :class:`SolverPolicy` does not verify
+    it again. ``name`` is recorded as ``extras["mpcc_strategy"]``.
+    """
+
+    def __init__(self, leaves: list[Any], reject: str = "verify", name: str = "") -> None:
+        if not leaves:
+            raise ValueError("Cascade needs at least one solver")
+        if reject not in ("verify", "status"):
+            raise ValueError(f"Cascade.reject must be 'verify' or 'status', got {reject!r}")
+        self.leaves, self.reject, self.name = list(leaves), reject, name
+
+    @property
+    def needs_before_scene(self) -> bool:
+        return any(getattr(leaf, "needs_before_scene", False) for leaf in self.leaves)
+
+    def solve(self, instance: Instance, guess: Any, trial: int = 1) -> SolveResult:
+        from bookshelf_env.verify import verify
+
+        wall = solver_time = verify_time = 0.0
+        statuses: list[str] = []
+        verified = False
+        for i, leaf in enumerate(self.leaves):
+            out = leaf.solve(instance, guess, trial=trial)
+            wall += out.wall_time
+            solver_time += out.solver_time
+            statuses.append(out.status)
+            if i == len(self.leaves) - 1:
+                break
+            if self.reject == "status":
+                if out.found:
+                    break
+                continue
+            start = time.perf_counter()
+            verified = out.placement is not None and verify(instance, out.placement).success
+            verify_time += time.perf_counter() - start
+            if verified:
+                break
+        extras = {
+            **out.extras,
+            "mpcc_strategy": self.name,
+            "attempts": len(statuses),
+            "attempt_statuses": statuses,
+            "verify_time": verify_time,
+        }
+        if verified:
+            extras["verify_success"] = True
+        return replace(out, wall_time=wall + verify_time, solver_time=solver_time, extras=extras)
+
+
 class StartedMIQP:
     """The full MIQP (SCIP) from a start: MPCC from ``guess`` → binaries → pinned QP → full start.
 
@@ -79,11 +141,65 @@ class StartedMIQP:
         return self.miqp.solve(instance, start, trial=trial)
 
 
-# ---- factories ----
-def _mpcc() -> Any:
-    from solvers.mpcc import MPCCSolver
+# ---- MPCC strategies: which leaves, in which order, and what rejects a point (issue 15) ----
+# the iteration caps of the *_capped strategies, chosen from measured distributions (60 test
+# instances, benchmarks/mpcc_strategies.py): IPOPT solves that verified took at most 79 iterations
+# from the manual guess, 70 from the constructive one, 117 from a neighbour's primal-dual start;
+# Uno's verified solves p90 28, at most 140; failed IPOPT solves averaged ~200 (up to 1000). On 400
+# instances verified IPOPT solves reach 101 (manual), 114 (constructive), 335 (neighbour, p99 211):
+# a capped route loses such a candidate, and on those 400 lost no verified success (BENCHMARKS.md)
+ITERATION_CAP = 150
+UNO_ITERATION_CAP = 60
+MPCC_STRATEGIES: dict[str, str] = {
+    "ipopt": "IPOPT alone (casadi + MUMPS), the paper's rows",
+    "uno": "Uno (filtersqp preset) alone: fast, verifies less",
+    "uno_then_ipopt": "Uno first; IPOPT from the same guess when verify rejects Uno's placement",
+    "uno_then_ipopt_status": "Uno first; IPOPT from the same guess when Uno does not claim success",
+    "uno_then_ipopt_capped": f"uno_then_ipopt with both backends capped at {ITERATION_CAP} iterations",
+    "uno_rounds_then_ipopt": "Uno over every candidate first; IPOPT over them only if Uno had none verified",
+    "uno_rounds_then_ipopt_capped": f"uno_rounds_then_ipopt, both capped at {ITERATION_CAP} iterations",
+}
+PAPER_STRATEGY = "ipopt"  # the paper's rows (mpcc_zero, mpcc_manual, knn_mpcc) keep IPOPT
+# our methods' defaults, measured side by side in benchmarks/mpcc_strategies.py (BENCHMARKS.md):
+FAST_STRATEGY = "uno_then_ipopt_capped"  # one candidate (mpcc_constructive)
+FAST_STRATEGY_TOP_K = "uno_rounds_then_ipopt_capped"  # a learner's top k (knn_mpcc_fast)
+# bc_mpcc keeps "ipopt": from behaviour cloning's regressed x Uno is slower, not faster (60 test
+# instances: verified 46 / 46 / 44 / 44, median 101 / 182 / 188 / 139 ms for ipopt / uno_then_ipopt /
+# uno_rounds_then_ipopt_capped / uno_then_ipopt_capped)
 
-    return MPCCSolver()
+
+def check_strategy(strategy: str) -> str:
+    if strategy not in MPCC_STRATEGIES:
+        raise ValueError(f"unknown MPCC strategy {strategy!r}; known: {sorted(MPCC_STRATEGIES)}")
+    return strategy
+
+
+def mpcc_solver(strategy: str = PAPER_STRATEGY) -> Cascade:
+    """The MPCC as the named strategy: a :class:`Cascade` of MPCC leaves (one leaf for ``ipopt``)."""
+    from solvers.mpcc import MPCCSettings, MPCCSolver
+
+    check_strategy(strategy)
+    cap = ITERATION_CAP if strategy.endswith("_capped") else MPCCSettings().max_iter
+    ipopt = MPCCSolver(MPCCSettings(max_iter=cap)) if strategy != "uno" else None
+    uno_cap = UNO_ITERATION_CAP if strategy.endswith("_capped") else MPCCSettings().max_iter
+    uno = MPCCSolver(MPCCSettings(plugin="uno", max_iter=uno_cap)) if strategy != "ipopt" else None
+    leaves = [leaf for leaf in (uno, ipopt) if leaf is not None]
+    return Cascade(leaves, reject="status" if strategy.endswith("_status") else "verify", name=strategy)
+
+
+def mpcc_policy(strategy: str, shelf: Any, **policy: Any) -> SolverPolicy:
+    """A SolverPolicy over the MPCC as ``strategy``: one cascade per candidate, or (``uno_rounds_*``)
+    a round of Uno over every candidate, then a round of IPOPT over them (``SolverPolicy.then``)."""
+    if check_strategy(strategy).startswith("uno_rounds"):
+        both = mpcc_solver(strategy.replace("uno_rounds", "uno"))
+        uno, ipopt = (Cascade([leaf], name=strategy) for leaf in both.leaves)
+        return SolverPolicy(uno, shelf=shelf, then=(ipopt,), **policy)
+    return SolverPolicy(mpcc_solver(strategy), shelf=shelf, **policy)
+
+
+# ---- factories ----
+def _mpcc(strategy: str = PAPER_STRATEGY) -> Any:
+    return mpcc_solver(strategy)
 
 
 def constructive(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
@@ -92,19 +208,25 @@ def constructive(*, n_books: int, data: Any = None, learner: Any = None) -> Solv
     return SolverPolicy(ConstructiveSolver(), guess=None, shelf=shelf_for(n_books))
 
 
-def mpcc_zero(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), guess="zero", shelf=shelf_for(n_books))
+def mpcc_zero(
+    *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = PAPER_STRATEGY
+) -> SolverPolicy:
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), guess="zero")
 
 
-def mpcc_manual(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), guess="manual", shelf=shelf_for(n_books))
+def mpcc_manual(
+    *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = PAPER_STRATEGY
+) -> SolverPolicy:
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), guess="manual")
 
 
-def mpcc_constructive(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+def mpcc_constructive(
+    *, n_books: int, data: Any = None, learner: Any = None, mpcc_strategy: str = FAST_STRATEGY
+) -> SolverPolicy:
     from solvers.constructive import ConstructiveProposer
 
     shelf = shelf_for(n_books)
-    return SolverPolicy(_mpcc(), proposer=ConstructiveProposer(shelf), k=1, shelf=shelf)
+    return mpcc_policy(mpcc_strategy, shelf, proposer=ConstructiveProposer(shelf), k=1)
 
 
 def admm(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
@@ -170,8 +292,23 @@ def _pinned_qp() -> Any:
     return PinnedQP()
 
 
-def knn_mpcc(*, n_books: int, data: Any = None, learner: Any, k: int = 3) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), proposer=learner, k=k, shelf=shelf_for(n_books))
+def knn_mpcc(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = PAPER_STRATEGY
+) -> SolverPolicy:
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
+
+
+def knn_learner_duals() -> Any:
+    from learners.knn import KNNConfig, KNNProposer
+
+    return KNNProposer(KNNConfig(target="x", duals=True))
+
+
+def knn_mpcc_fast(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY_TOP_K
+) -> SolverPolicy:
+    """The neighbours' stored primal-dual solutions (x, lam_x, lam_g) as MPCC starts, fast strategy."""
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
 
 
 def miqp_from_learner(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
@@ -187,8 +324,10 @@ def knn_miqp_polish(*, n_books: int, data: Any = None, learner: Any, k: int = 10
     )
 
 
-def bc_mpcc(*, n_books: int, data: Any = None, learner: Any, k: int = 3) -> SolverPolicy:
-    return SolverPolicy(_mpcc(), proposer=learner, k=k, shelf=shelf_for(n_books))
+def bc_mpcc(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = PAPER_STRATEGY
+) -> SolverPolicy:
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
 
 
 def bc_direct(*, n_books: int, data: Any = None, learner: Any) -> SolverPolicy:
@@ -330,8 +469,9 @@ BUILTINS: list[dict[str, Any]] = [
            solver="IPOPT"),
     _entry("mpcc_manual", "mpcc_manual", "MPCC from the before-scene, the paper's manual guess",
            solver="IPOPT", needs_before_scene=True),
-    _entry("mpcc_constructive", "mpcc_constructive", "MPCC from the constructive placement (ours; Θ only)",
-           solver="IPOPT"),
+    _entry("mpcc_constructive", "mpcc_constructive",
+           "MPCC from the constructive placement (ours; Θ only): Uno, then capped IPOPT if verify rejects",
+           solver="Uno+IPOPT"),
     _entry("admm", "admm", "ADMM between a SCIP MIQP block and an IPOPT NLP block, manual guess",
            solver="SCIP+IPOPT", needs_before_scene=True),
     _entry("bonmin", "bonmin", "the exact MIBLP in casadi's Bonmin (B-BB), manual guess",
@@ -340,6 +480,9 @@ BUILTINS: list[dict[str, Any]] = [
            solver="SCIP", needs_before_scene=True),
     _entry("knn_mpcc", "knn_mpcc", "KNN in scaled Θ, the neighbours' solutions as MPCC warm starts, top 3",
            learner="knn_learner_x", solver="IPOPT"),
+    _entry("knn_mpcc_fast", "knn_mpcc_fast",
+           "KNN's top 3 stored x + multipliers as primal-dual starts; Uno on them, then capped IPOPT, ours",
+           learner="knn_learner_duals", solver="Uno+IPOPT"),
     _entry("knn_miqp", "miqp_from_learner", "KNN, the neighbours' 130-bit vectors into the pinned QP, top 10",
            learner="knn_learner_binaries", solver="pinned QP"),
     _entry("knn_miqp_polish", "knn_miqp_polish", "knn_miqp, then an exact IPOPT polish, modes fixed (ours)",

@@ -50,10 +50,14 @@ class SolverPolicy:
             ``bookshelf_env.verify`` accepts; ``"solver"`` at the first the solver calls found
             (the paper's rule). Either way the wall time covers the proposal, every solve and
             every verification up to the stop.
-        rank_first: solve the first ``rank_first`` candidates before judging any, then take them in
-            order of their objective (found ones first, cheapest first), so the cheapest accepted
-            one of them wins; later candidates are tried one at a time as usual. 1 (default) is
-            plain rank order. ``trials`` then counts every candidate solved.
+        then: further rounds: solvers that each try every candidate again, in order, after the
+            previous round's solver had none accepted (e.g. Uno over the top k, then IPOPT over
+            them). ``trials`` then counts the (candidate, round) attempts up to the returned one:
+            candidate i of round r reports (r − 1)·k + i; ``extras["round"]`` is r.
+        rank_first: solve the first ``rank_first`` candidates (of the first round) before judging
+            any, then take them in order of their objective (found ones first, cheapest first), so
+            the cheapest accepted one of them wins; the rest are tried one at a time as usual. 1
+            (default) is plain rank order. ``trials`` then counts every candidate solved.
         fallback: an optional last resort: a solver, or a sequence of them tried in order, each
             called as ``solve(instance, None, trial)`` when nothing before it was accepted (e.g. an
             MPCC from the constructive placement, then the constructive placement itself, which
@@ -71,6 +75,7 @@ class SolverPolicy:
         shelf: Shelf | None = None,
         stop_on: str = "verify",
         fallback: Solver | Sequence[Solver] | None = None,
+        then: Sequence[Solver] = (),
         rank_first: int = 1,
     ) -> None:
         if not isinstance(rank_first, int) or rank_first < 1:
@@ -88,6 +93,7 @@ class SolverPolicy:
             self.fallback = tuple(fallback)
         else:
             self.fallback = (fallback,)
+        self.then = tuple(then)
         self.rank_first = rank_first
         self.last_result: SolveResult | None = None
 
@@ -95,7 +101,8 @@ class SolverPolicy:
     def needs_before_scene(self) -> bool:
         """True when the guess (or the solver) reads privileged information: the before-scene."""
         manual = self.proposer is None and isinstance(self.guess, str) and self.guess == "manual"
-        return manual or bool(getattr(self.solver, "needs_before_scene", False))
+        solvers = (self.solver, *self.then)
+        return manual or any(bool(getattr(s, "needs_before_scene", False)) for s in solvers)
 
     needs_instance = needs_before_scene  # the name predict's callers used before
 
@@ -119,47 +126,77 @@ class SolverPolicy:
         claimed = False  # the paper's rule: some candidate's solver status was success
         result: SolveResult | None = None
         candidates = self._candidates(instance)
+        proposal_time = time.perf_counter() - start
+        solve_time = verify_time = 0.0
         accepted = False
+        round_: int | None = None
+        attempts = [(r, s, guess) for r, s in enumerate((self.solver, *self.then), 1) for guess in candidates]
         head = min(self.rank_first, len(candidates))
-        solved: list[SolveResult] = []
-        for trial, guess in enumerate(candidates[:head], start=1):
-            solved.append(self.solver.solve(instance, guess, trial=trial))
-        solver_time += sum(r.solver_time for r in solved)
-        claimed = any(r.found for r in solved)
-        if head > 1:  # cheapest found first; a stable sort keeps rank order among equals
-            solved.sort(key=lambda r: (not r.found, r.objective if r.objective is not None else np.inf))
-        pending = iter(candidates[head:])
-        n_done = head
-        for i in range(len(candidates)):
-            if i < head:
-                result = replace(solved[i], trials=head)
+        ranked: list[SolveResult] = []
+        if head > 1:  # solve the first candidates up front, then judge them cheapest first
+            t0 = time.perf_counter()
+            first = enumerate(candidates[:head], start=1)
+            ranked = [self.solver.solve(instance, g, trial=i) for i, g in first]
+            solve_time += time.perf_counter() - t0
+            solver_time += sum(r.solver_time for r in ranked)
+            claimed = any(r.found for r in ranked)
+            ranked.sort(key=lambda r: (not r.found, r.objective if r.objective is not None else np.inf))
+        n_done = 0
+        for index, (stage, solver, guess) in enumerate(attempts):
+            round_ = stage
+            t0 = time.perf_counter()
+            if index < len(ranked):
+                result = replace(ranked[index], trials=head)
+                n_done = head
             else:
                 n_done += 1
-                result = self.solver.solve(instance, next(pending), trial=n_done)
+                result = solver.solve(instance, guess, trial=n_done)
+                inner_verify = float(result.extras.get("verify_time", 0.0))  # a Cascade choosing points
+                solve_time += time.perf_counter() - t0 - inner_verify
+                verify_time += inner_verify
                 solver_time += result.solver_time
                 claimed = claimed or result.found
+            t1 = time.perf_counter()
             if self.stop_on == "solver":
                 accepted = result.found
-            elif i == len(candidates) - 1 and not self.fallback:
+            elif index == len(attempts) - 1 and not self.fallback:
                 break  # the last candidate is returned whatever verify says: no need to ask it
+            elif result.extras.get("verify_success") is True:
+                accepted = True  # the solver (a Cascade) verified this very placement already
             else:
                 accepted = result.placement is not None and verify(instance, result.placement).success
+                verify_time += time.perf_counter() - t1
             if accepted:
                 break
-        stage = 0
-        for stage, last_resort in enumerate(self.fallback if not accepted else (), start=1):
+        stage_used = 0
+        for stage_used, last_resort in enumerate(self.fallback if not accepted else (), start=1):
             n_done += 1
             result = last_resort.solve(instance, None, trial=n_done)
             solver_time += result.solver_time
-            if stage == len(self.fallback):
+            if stage_used == len(self.fallback):
                 break  # the safety net's answer stands whatever verify says
-            if result.placement is not None and verify(instance, result.placement).success:
+            t1 = time.perf_counter()
+            good = result.placement is not None and verify(instance, result.placement).success
+            verify_time += time.perf_counter() - t1
+            if good:
                 break
-        fallback_used = bool(self.fallback) and stage == len(self.fallback)
+        fallback_used = bool(self.fallback) and stage_used == len(self.fallback)
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
             result = SolveResult(False, None, None, "no candidates proposed", trials=0)
-        extras = {**result.extras, "any_claimed": claimed, "fallback_used": fallback_used}
-        extras["fallback_stage"] = stage
+        extras = {
+            **result.extras,
+            "any_claimed": claimed,
+            "fallback_used": fallback_used,
+            "fallback_stage": stage_used,
+            "round": None if stage_used else round_,
+            # s per query: proposer, solver calls (backend + Python around it), verifies choosing
+            "time_split": {
+                "proposal": proposal_time,
+                "solve": solve_time,
+                "backend": solver_time,
+                "verify": verify_time,
+            },
+        }
         result = replace(
             result, wall_time=time.perf_counter() - start, solver_time=solver_time, extras=extras
         )

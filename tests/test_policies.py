@@ -55,9 +55,8 @@ def test_every_builtin_is_listed_with_what_it_needs():
     assert {n for n in builtin if not policy_spec(n).needs_data} == set(FAST_NO_DATA + SLOW_NO_DATA)
     assert {"knn_mpcc", "knn_miqp", "coco_miqp", "bc_mpcc"} <= set(names)
     table = describe_policies()
-    for name in names:
-        spec = policy_spec(name)
-        assert spec.description and f"`{name}`" in table
+    for name in builtin:
+        assert policy_spec(name).description and f"`{name}`" in table
     assert policy_spec("knn_mpcc").needs_data and not policy_spec("mpcc_constructive").needs_data
     assert policy_spec("mpcc_manual").needs_before_scene and not policy_spec("mpcc_zero").needs_before_scene
     assert policy_spec("knn_mpcc").paper[1000][0] == "99.40%"  # the paper's Table I sits by the entry
