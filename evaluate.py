@@ -81,7 +81,7 @@ class Args:
         metadata={
             "help": "MPCC strategy of every MPCC method (policies.pipelines.MPCC_STRATEGIES: ipopt, uno, "
             "uno_then_ipopt, ...); empty: each method's default (the paper's rows: ipopt). Records "
-            "carry it; use a separate --out per strategy (results.jsonl resumes by method and seed)"
+            "carry it, and it is part of a record's identity: a rerun with another strategy computes anew"
         },
     )
     summary_only: bool = field(
