@@ -43,7 +43,12 @@ def _same_as_evaluate(name, tmp_path, offsets=range(5)):
         if result.placement is None:
             assert rec["placement"] is None
         else:
-            np.testing.assert_allclose(result.placement, rec["placement"], atol=1e-6)
+            # the same rectangles: positions equal, angles equal modulo π (a lying book's r00 ≈ 0 can
+            # come out ±1e-12 between two solves, flipping atan2 between +π/2 and −π/2)
+            got, want = np.asarray(result.placement), np.asarray(rec["placement"])
+            np.testing.assert_allclose(got[:, :2], want[:, :2], atol=1e-6)
+            turn = (got[:, 2] - want[:, 2] + np.pi / 2) % np.pi - np.pi / 2
+            np.testing.assert_allclose(turn, 0.0, atol=1e-6)
 
 
 def test_every_builtin_is_listed_with_what_it_needs():
