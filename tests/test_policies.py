@@ -75,9 +75,11 @@ def test_a_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SLOW_NO_DATA)
 def test_a_slow_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
-    # SCIP's answer is reproducible where it finishes within its 60 s limit (offsets 1 and 3 take
-    # about a second); where the limit cuts it off, the incumbent depends on the machine's speed
-    _same_as_evaluate(name, tmp_path, offsets=(1, 3) if name.startswith("miqp") else range(5))
+    # a time-limited answer is reproducible where the solver finishes within its limit: SCIP (60 s)
+    # takes about a second on offsets 1 and 3, Bonmin (10 s) about 3 s on 0, 3 and 4; where a
+    # limit cuts the search off, the incumbent depends on the machine's speed
+    offsets = {"miqp_full": (1, 3), "miqp_full_exact": (1, 3), "bonmin": (0, 3, 4)}.get(name, range(5))
+    _same_as_evaluate(name, tmp_path, offsets=offsets)
 
 
 def test_unknown_names_and_missing_data_are_refused_clearly():
