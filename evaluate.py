@@ -47,6 +47,7 @@ QUICK_METHODS = (
     "admm",
     "knn_mpcc",
     "knn_miqp",
+    "knn_exact",
 )
 
 
