@@ -16,16 +16,25 @@ temporary file and renamed (``os.replace``), so a run killed midway resumes with
 duplicated: shard k always covers the same seeds. Loading a directory written with other
 settings, or another format version, raises :class:`DatasetMismatchError`.
 
+Integrity: each shard has a sidecar ``<shard>.json`` (its SHA-256, name, first seed and row count),
+renamed into place just before the shard. Loading checks the checksum and that the shard's seeds
+are the ones its name promises, and raises :class:`CorruptShardError` naming the file otherwise; a
+resumed run reports such shards and labels them again. A shard without a sidecar (written before
+sidecars existed) is checked by its seeds alone, and a resume records its sidecar.
+
 Seeds: training data uses seeds from 0 upward; test sets start at ``bookshelf_env.TEST_SEED_OFFSET``
 and a generated range may not cross it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
+import sys
 import time
+import zipfile
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -45,6 +54,17 @@ BACKENDS = ("process", "ray")
 
 class DatasetMismatchError(ValueError):
     """A stored dataset was written with another format version or other settings."""
+
+
+class CorruptShardError(DatasetMismatchError):
+    """A stored shard is unreadable, fails its checksum or holds other seeds than its name says."""
+
+    def __init__(self, path: Path, problem: str) -> None:
+        super().__init__(
+            f"corrupt dataset shard {path}: {problem} (re-run train.py generate on its directory to "
+            "label it again)"
+        )
+        self.path = path
 
 
 @dataclass(frozen=True)
@@ -137,6 +157,10 @@ class ShardJob:
     @property
     def name(self) -> str:
         return f"shard_{self.first:08d}_{self.count:05d}.npz"
+
+    @property
+    def sidecar(self) -> str:
+        return f"{self.name}.json"
 
 
 def plan(config: GenerationConfig, directory: str | Path) -> list[ShardJob]:
@@ -257,8 +281,109 @@ def solve_shard(job: ShardJob) -> tuple[str, int, float]:
         np.savez(fh, **arrays)
         fh.flush()
         os.fsync(fh.fileno())
+    # the sidecar goes first: a shard in place always has the sidecar of its own content
+    _write_atomically(
+        Path(job.directory) / job.sidecar,
+        json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": _sha256(tmp)}),
+    )
     os.replace(tmp, final)
     return job.name, len(rows), time.perf_counter() - start
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _read_sidecar(job: ShardJob) -> dict[str, Any] | None:
+    """The shard's recorded checksum and seeds, or None if it has no sidecar (an older dataset)."""
+    path = Path(job.directory) / job.sidecar
+    if not path.exists():
+        return None
+    try:
+        side = json.loads(path.read_text())
+        ok = isinstance(side, dict) and isinstance(side.get("sha256"), str)
+    except (OSError, ValueError):
+        ok = False
+    if not ok:
+        raise CorruptShardError(path, "its sidecar is not the JSON object with a sha256 this code writes")
+    if (side.get("name"), side.get("first"), side.get("count")) != (job.name, job.first, job.count):
+        raise CorruptShardError(
+            path,
+            f"the sidecar describes {side.get('name')!r} (first seed {side.get('first')!r}, "
+            f"{side.get('count')!r} rows), expected {job.name!r} (first seed {job.first}, {job.count} rows)",
+        )
+    return side
+
+
+def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
+    """The columns of a stored shard, checked against its sidecar checksum and its name's seeds.
+
+    Raises:
+        CorruptShardError: the file fails its checksum, cannot be read, lacks columns or holds
+            other seeds than ``job`` covers.
+        FileNotFoundError: the shard does not exist.
+    """
+    path = Path(job.directory) / job.name
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist")
+    side = _read_sidecar(job)
+    if side is not None:
+        digest = _sha256(path)
+        if digest != side["sha256"]:
+            raise CorruptShardError(
+                path, f"its SHA-256 is {digest[:12]}…, the sidecar recorded {side['sha256'][:12]}…"
+            )
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [c for c in COLUMNS if c not in data.files]
+            if missing:
+                raise CorruptShardError(path, f"columns {missing} are missing")
+            columns = {c: data[c] for c in COLUMNS}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
+        if isinstance(e, CorruptShardError):
+            raise
+        raise CorruptShardError(path, f"unreadable ({type(e).__name__}: {e})") from e
+    want = np.arange(job.first, job.first + job.count)
+    seeds = columns["seed"]
+    if seeds.shape != want.shape or not np.array_equal(seeds, want):
+        shown = f"{seeds[0]}..{seeds[-1]} ({len(seeds)} rows)" if seeds.size else "no rows"
+        raise CorruptShardError(path, f"holds seeds {shown}, its name promises {job.first}..{want[-1]}")
+    bad = [c for c in COLUMNS if columns[c].shape[:1] != want.shape]
+    if bad:
+        raise CorruptShardError(path, f"columns {bad} do not have {job.count} rows")
+    return columns
+
+
+def _shard_status(job: ShardJob) -> str:
+    """``"done"`` (present and intact), ``"missing"`` or ``"corrupt"``; records a missing sidecar."""
+    path = Path(job.directory) / job.name
+    if not path.exists():
+        return "missing"
+    try:
+        side = _read_sidecar(job)
+        read_shard(job)
+    except CorruptShardError as e:
+        print(f"dataset: {e}; labelling it again", file=sys.stderr)
+        return "corrupt"
+    if side is None:  # an older shard whose seeds check out: record its checksum from now on
+        _write_atomically(
+            Path(job.directory) / job.sidecar,
+            json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": _sha256(path)}),
+        )
+    return "done"
 
 
 _N_ROWS: dict[int, int] = {}
@@ -372,24 +497,26 @@ def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
     tmp.write_text(json.dumps(meta, indent=2))
     os.replace(tmp, meta_path)
     jobs = plan(config, directory)
-    todo = [j for j in jobs if not (directory / j.name).exists()]
-    if config.max_shards is not None:
-        todo = todo[: config.max_shards]
+    status = {j.name: _shard_status(j) for j in jobs}
+    corrupt = sorted(name for name, v in status.items() if v == "corrupt")
+    pending = [j for j in jobs if status[j.name] != "done"]
+    todo = pending if config.max_shards is None else pending[: config.max_shards]
     start = time.perf_counter()
     rows = 0
     bar = tqdm(
         total=config.n,
-        initial=config.n - sum(j.count for j in jobs if not (directory / j.name).exists()),
+        initial=config.n - sum(j.count for j in pending),
         disable=not config.progress,
         desc=f"labels ({config.label})",
         unit="inst",
     )
     with bar:
-        for _, count, _ in _run_jobs(config, todo):
+        for name, count, _ in _run_jobs(config, todo):
+            status[name] = "done"
             rows += count
             bar.update(count)
     elapsed = time.perf_counter() - start
-    done = sum(1 for j in jobs if (directory / j.name).exists())
+    done = sum(1 for v in status.values() if v == "done")
     return {
         "rows_written": rows,
         "seconds": elapsed,
@@ -397,6 +524,7 @@ def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
         "shards_done": done,
         "shards_total": len(jobs),
         "complete": done == len(jobs),
+        "corrupt_shards": corrupt,  # found on resume; labelled again unless max_shards stopped first
     }
 
 
@@ -444,6 +572,7 @@ def load(
 
     Raises:
         DatasetMismatchError: wrong format version, other settings, or missing shards.
+        CorruptShardError: a shard fails its checksum, cannot be read or holds other seeds.
         FileNotFoundError: no meta.json.
     """
     directory = Path(directory)
@@ -471,9 +600,9 @@ def load(
         if not path.exists():
             missing.append(job.name)
             continue
-        with np.load(path, allow_pickle=False) as data:
-            for c in COLUMNS:
-                parts[c].append(data[c])
+        columns = read_shard(job)
+        for c in COLUMNS:
+            parts[c].append(columns[c])
     if missing and not allow_partial:
         raise DatasetMismatchError(
             f"{directory} is incomplete: {len(missing)} of {len(missing) + len(parts['seed'])} shards "

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import pytest
 from bookshelf_env import TEST_SEED_OFFSET
 from learners.dataset import (
     FORMAT_VERSION,
+    CorruptShardError,
     DatasetMismatchError,
     GenerationConfig,
     generate,
@@ -120,3 +122,89 @@ def test_ray_backend_writes_the_same_rows(tmp_path):
     a, b = load(tmp_path / "ray"), load(tmp_path / "proc")
     np.testing.assert_array_equal(a["binaries"], b["binaries"])
     np.testing.assert_allclose(a["objective"], b["objective"], rtol=1e-6)
+
+
+# ---- corrupt shards: detected on load, labelled again on resume ----
+SECOND = "shard_00000002_00002.npz"  # n=4, shard_size=2: seeds 2, 3
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("pristine")
+    generate(tiny(n=4), directory)
+    return directory
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _empty(path: Path) -> None:
+    path.write_bytes(b"")
+
+
+def _flip_a_bit(path: Path) -> None:
+    blob = bytearray(path.read_bytes())
+    blob[len(blob) // 2] ^= 0x01
+    path.write_bytes(bytes(blob))
+
+
+def _swap_in_the_first_shard(path: Path) -> None:
+    shutil.copyfile(path.parent / "shard_00000000_00002.npz", path)
+
+
+@pytest.mark.parametrize(
+    "corrupt", [_truncate, _empty, _flip_a_bit, _swap_in_the_first_shard], ids=lambda f: f.__name__
+)
+def test_a_corrupt_shard_fails_load_and_is_labelled_again_on_resume(pristine, tmp_path, corrupt):
+    directory = tmp_path / "data"
+    shutil.copytree(pristine, directory)
+    good = load(directory)["seed"].copy()
+    corrupt(directory / SECOND)
+    with pytest.raises(CorruptShardError, match=SECOND) as err:
+        load(directory, allow_partial=True)
+    assert err.value.path == directory / SECOND
+    summary = generate(tiny(n=4), directory)
+    assert summary["corrupt_shards"] == [SECOND]
+    assert summary["rows_written"] == 2 and summary["complete"]
+    again = load(directory)
+    np.testing.assert_array_equal(again["seed"], good)
+    np.testing.assert_array_equal(again["theta"], load(pristine)["theta"])
+
+
+def test_shards_without_sidecars_are_checked_by_their_seeds(pristine, tmp_path):
+    directory = tmp_path / "old"
+    shutil.copytree(pristine, directory)
+    for side in directory.glob("shard_*.npz.json"):
+        side.unlink()
+    assert list(load(directory)["seed"]) == [0, 1, 2, 3]  # an older dataset still loads
+    _swap_in_the_first_shard(directory / SECOND)
+    with pytest.raises(CorruptShardError, match=r"seeds 0\.\.1.*promises 2\.\.3"):
+        load(directory)
+    summary = generate(tiny(n=4), directory)
+    assert summary["corrupt_shards"] == [SECOND] and summary["rows_written"] == 2
+    assert len(list(directory.glob("shard_*.npz.json"))) == 2  # resume records the missing sidecars
+    assert list(load(directory)["seed"]) == [0, 1, 2, 3]
+
+
+def test_a_corrupt_shard_is_a_one_line_cli_error(pristine, tmp_path):
+    directory = tmp_path / "data"
+    shutil.copytree(pristine, directory)
+    _truncate(directory / SECOND)
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "train.py"),
+            "fit",
+            "--data",
+            str(directory),
+            "--out",
+            str(tmp_path / "k"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert SECOND in out.stderr and len(out.stderr.strip().splitlines()) == 1
