@@ -50,6 +50,10 @@ QUICK_METHODS = (
 )
 
 
+class InputError(ValueError):
+    """A bad input file (Θ file, results.jsonl): reported as one line and exit 2."""
+
+
 @dataclass(frozen=True)
 class Args:
     """Command-line arguments (each field is a flag of the same name)."""
@@ -96,8 +100,20 @@ class Args:
         unknown = [m for m in self.methods if m not in known]
         if unknown:
             raise ValueError(f"unknown method(s) {unknown}; available: {known}")
-        if self.n_test < 1 or self.jobs < 1 or self.n_books < 1:
-            raise ValueError("--n-test, --jobs and --n-books must be >= 1")
+        for flag, value in (("--n-test", self.n_test), ("--jobs", self.jobs)):
+            if value < 1:
+                raise ValueError(f"{flag} must be >= 1, got {value}")
+        if self.pictures < 0:
+            raise ValueError(f"--pictures must be >= 0, got {self.pictures}")
+        try:
+            GeneratorConfig(n_books=self.n_books)
+        except ValueError as e:
+            raise ValueError(f"--n-books {self.n_books} is refused by the generator: {e}") from None
+        if self.seed < 0:
+            raise ValueError(
+                f"--seed must be >= 0, got {self.seed}: test seeds are TEST_SEED_OFFSET + seed + i and must "
+                f"stay at or above TEST_SEED_OFFSET = {TEST_SEED_OFFSET}, apart from the training seeds"
+            )
         if any(s < 1 for s in self.sizes):
             raise ValueError(f"--sizes must be positive, got {self.sizes}")
         if self.mpcc_strategy:
@@ -127,24 +143,46 @@ def test_set(args: Args) -> list[tuple[int, Instance]]:
     """(seed, instance) pairs: generated from fixed seeds, or rebuilt from a Θ file (seed = row)."""
     cfg = GeneratorConfig(n_books=args.n_books)
     if args.theta_file is not None:
-        thetas = load_thetas(args.theta_file)
-        return [(i, Instance.from_theta(t, cfg.resolved_shelf)) for i, t in enumerate(thetas[: args.n_test])]
+        thetas = load_thetas(args.theta_file, args.n_books)
+        out = []
+        for i, t in enumerate(thetas[: args.n_test]):
+            try:
+                out.append((i, Instance.from_theta(t, cfg.resolved_shelf)))
+            except ValueError as e:
+                raise InputError(f"{args.theta_file} row {i} is not a valid Θ: {e}") from None
+        return out
     seeds = [TEST_SEED_OFFSET + args.seed + i for i in range(args.n_test)]
     return [(s, sample_instance(np.random.default_rng(s), cfg)) for s in tqdm(seeds, desc="test set")]
 
 
-def load_thetas(path: Path) -> np.ndarray:
-    """Θ vectors, one per row, from .npy, .json (list of lists) or .csv."""
-    if path.suffix == ".npy":
-        thetas = np.load(path)
-    elif path.suffix == ".json":
-        thetas = np.array(json.loads(path.read_text()), dtype=float)
-    elif path.suffix == ".csv":
-        thetas = np.loadtxt(path, delimiter=",", ndmin=2)
-    else:
-        raise ValueError(f"--theta-file must be .npy, .json or .csv, got {path}")
-    if thetas.ndim != 2 or (thetas.shape[1] - 2) % 5:
-        raise ValueError(f"{path} must hold rows of 5N + 2 numbers, got shape {thetas.shape}")
+def load_thetas(path: Path, n_books: int | None = None) -> np.ndarray:
+    """Θ vectors, one per row, from .npy, .json (list of lists) or .csv.
+
+    Raises:
+        InputError: the file is missing, unreadable, not numbers, not finite, or its rows are not
+            5N + 2 long (for ``n_books`` = N if given).
+    """
+    if path.suffix not in (".npy", ".json", ".csv"):
+        raise InputError(f"--theta-file must be .npy, .json or .csv, got {path}")
+    try:
+        if path.suffix == ".npy":
+            thetas = np.asarray(np.load(path, allow_pickle=False), dtype=float)
+        elif path.suffix == ".json":
+            thetas = np.array(json.loads(path.read_text()), dtype=float)
+        else:
+            thetas = np.loadtxt(path, delimiter=",", ndmin=2)
+    except (OSError, ValueError, TypeError) as e:  # missing file, bad JSON/CSV/npy, ragged rows
+        raise InputError(f"--theta-file {path} cannot be read as rows of numbers: {e}") from None
+    if thetas.ndim != 2 or (thetas.shape[1] - 2) % 5 or thetas.shape[1] < 7:
+        raise InputError(f"--theta-file {path} must hold rows of 5N + 2 numbers, got shape {thetas.shape}")
+    if n_books is not None and thetas.shape[1] != 5 * n_books + 2:
+        raise InputError(
+            f"--theta-file {path} has rows of {thetas.shape[1]} numbers; --n-books {n_books} needs "
+            f"{5 * n_books + 2}"
+        )
+    bad = np.flatnonzero(~np.isfinite(thetas).all(axis=1))
+    if bad.size:
+        raise InputError(f"--theta-file {path} row {bad[0]} holds a non-finite value (NaN or inf)")
     return thetas
 
 
@@ -257,21 +295,37 @@ def _key(rec: dict) -> tuple:
     return (rec["method"], rec["data_size"], rec["seed"], rec.get("identity"))
 
 
+RECORD_KEYS = ("method", "data_size", "seed", "verified_success", "solver_success", "solve_time_s")
+
+
 def load_done(path: Path) -> dict[tuple, dict]:
-    """Records already written, by (method, size, seed, identity); a torn last line is dropped."""
+    """Records already written, by (method, size, seed, identity); a torn last line is dropped.
+
+    Raises:
+        InputError: a line other than an unterminated last one is not a record.
+    """
     done: dict[tuple, dict] = {}
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            done[_key(rec)] = rec
+    if not path.exists():
+        return done
+    text = path.read_text()
+    lines = text.splitlines()
+    for number, line in enumerate(lines, 1):
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as e:
+            if number == len(lines) and not text.endswith("\n"):
+                continue  # torn by a killed run
+            raise InputError(f"{path} line {number} is not JSON ({e}): fix or delete the line") from None
+        missing = [k for k in RECORD_KEYS if k not in rec] if isinstance(rec, dict) else list(RECORD_KEYS)
+        if missing:
+            raise InputError(f"{path} line {number} is not a result record: it lacks {missing}")
+        done[_key(rec)] = rec
     return done
 
 
 def run(args: Args) -> list[dict]:
     """Evaluate every (method, size) on the test set, appending to results.jsonl as it goes."""
+    tests = test_set(args)  # a bad Θ file fails here, before anything is written
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "results.jsonl"
     if args.overwrite and path.exists():
@@ -281,7 +335,6 @@ def run(args: Args) -> list[dict]:
     tmp = path.with_suffix(".tmp")
     tmp.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
     os.replace(tmp, path)
-    tests = test_set(args)
     methods = args.methods or tuple(available_policies())
     jobs = []
     identities = {}
@@ -503,11 +556,21 @@ def write_plots(records: list[dict], args: Args) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from learners.dataset import DatasetMismatchError
+
     try:
         args = parse_args(argv)
     except ValueError as e:  # a bad flag value: one line and the usage exit code, no traceback
         print(f"evaluate.py: {e}", file=sys.stderr)
         raise SystemExit(2) from None
+    try:
+        _main(args)
+    except (InputError, DatasetMismatchError) as e:  # a bad input file: likewise
+        print(f"evaluate.py: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def _main(args: Args) -> None:
     if args.summary_only:
         # the last record written per (method, size, seed): a folder rerun with other settings
         # holds the older ones too
@@ -517,7 +580,7 @@ def main(argv: list[str] | None = None) -> None:
         }
         records = [r for r in latest.values() if not args.methods or r["method"] in args.methods]
         if not records:
-            raise SystemExit(f"no records in {args.out / 'results.jsonl'} to summarise")
+            raise InputError(f"no records in {args.out / 'results.jsonl'} to summarise")
     else:
         records = run(args)
     rows = summarise(records, args.n_books)

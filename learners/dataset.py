@@ -424,6 +424,34 @@ def _format_error(where: Path, version: Any) -> DatasetMismatchError:
     )
 
 
+def read_meta(directory: Path) -> dict[str, Any]:
+    """``directory/meta.json``, checked to be what :func:`generate` writes.
+
+    Raises:
+        FileNotFoundError: no meta.json.
+        DatasetMismatchError: it is not JSON or lacks ``n`` or the spec's keys.
+    """
+    path = directory / "meta.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{directory} holds no dataset (no meta.json)")
+    try:
+        meta = json.loads(path.read_text())
+    except ValueError as e:
+        raise DatasetMismatchError(
+            f"{path} is not JSON ({e}): not a dataset train.py generate wrote"
+        ) from None
+    spec = meta.get("spec") if isinstance(meta, dict) else None
+    if not isinstance(spec, dict):
+        raise DatasetMismatchError(f"{path} has no 'spec' object: not a dataset train.py generate wrote")
+    if spec.get("format_version") != FORMAT_VERSION:
+        raise _format_error(directory, spec.get("format_version"))
+    missing = [k for k in ("n_books", "label", "seed_start", "shard_size") if k not in spec]
+    missing += ["n"] if "n" not in meta else []
+    if missing:
+        raise DatasetMismatchError(f"{path} lacks {missing}: not a dataset train.py generate wrote")
+    return meta
+
+
 def _check_spec(stored: dict[str, Any], wanted: dict[str, Any], where: Path) -> None:
     if stored.get("format_version") != wanted["format_version"]:
         raise _format_error(where, stored.get("format_version"))
@@ -485,8 +513,7 @@ def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
     meta_path = directory / "meta.json"
     spec = config.spec()
     if meta_path.exists():
-        meta = json.loads(meta_path.read_text())
-        _check_spec(meta["spec"], spec, directory)
+        _check_spec(read_meta(directory)["spec"], spec, directory)
     meta = {
         "spec": spec,
         "n": config.n,
@@ -576,23 +603,23 @@ def load(
         FileNotFoundError: no meta.json.
     """
     directory = Path(directory)
-    meta_path = directory / "meta.json"
-    if not meta_path.exists():
-        raise FileNotFoundError(f"{directory} holds no dataset (no meta.json)")
-    meta = json.loads(meta_path.read_text())
-    spec = meta.get("spec", {})
-    if spec.get("format_version") != FORMAT_VERSION:
-        raise _format_error(directory, spec.get("format_version"))
+    meta = read_meta(directory)
+    spec = meta["spec"]
     if expect is not None:
         _check_spec(spec, expect.spec(), directory)
-    cfg = GenerationConfig(
-        n=meta["n"],
-        n_books=spec["n_books"],
-        label=spec["label"],
-        seed_start=spec["seed_start"],
-        shard_size=spec["shard_size"],
-        progress=False,
-    )
+    try:
+        cfg = GenerationConfig(
+            n=meta["n"],
+            n_books=spec["n_books"],
+            label=spec["label"],
+            seed_start=spec["seed_start"],
+            shard_size=spec["shard_size"],
+            progress=False,
+        )
+    except ValueError as e:
+        raise DatasetMismatchError(
+            f"{directory / 'meta.json'} holds settings that are refused: {e}"
+        ) from None
     parts: dict[str, list[np.ndarray]] = {c: [] for c in COLUMNS}
     missing = []
     for job in plan(cfg, directory):
@@ -624,7 +651,7 @@ def solved_training_set(directory: str | Path, size: int, n_books: int = 3, jobs
     have, rows, rate, shard = 0, 0, 0.6, 50
     for _ in range(10):
         if (directory / "meta.json").exists():
-            shard = json.loads((directory / "meta.json").read_text())["spec"]["shard_size"]
+            shard = read_meta(directory)["spec"]["shard_size"]
             data = load(directory, allow_partial=True)
             have, rows = int(data["success"].sum()), len(data)
             rate = max(0.05, float(data["success"].mean())) if rows else rate

@@ -64,7 +64,13 @@ def _check_id(dataset_id: str) -> Any:
     minari = _minari()
     from minari.dataset.minari_dataset import parse_dataset_id
 
-    parse_dataset_id(dataset_id)  # ValueError naming the expected form
+    form = f"dataset_id must be (namespace/)name-v<version>, e.g. bookplace/n3-mpcc-v0, got {dataset_id!r}"
+    try:
+        version = parse_dataset_id(dataset_id)[2]
+    except (ValueError, TypeError) as e:  # minari 0.5 raises TypeError for a missing "-v<version>"
+        raise ValueError(f"{form} ({e})") from e
+    if version is None:
+        raise ValueError(form)
     return minari
 
 
