@@ -361,7 +361,10 @@ def run(args: Args) -> list[dict]:
         else:
             import multiprocessing as mp
 
-            pool = mp.get_context("spawn").Pool(args.jobs)
+            from learners.workers import die_with_parent
+
+            ctx = mp.get_context("spawn")
+            pool = ctx.Pool(args.jobs, initializer=die_with_parent, initargs=(os.getpid(),))
             chunks = pool.imap_unordered(_run_chunk, jobs)
         for recs in chunks:
             for rec in recs:

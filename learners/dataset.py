@@ -489,8 +489,12 @@ def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from learners.workers import die_with_parent
+
     ctx = multiprocessing.get_context("spawn")  # no forked casadi / pymunk state
-    with ProcessPoolExecutor(max_workers=config.jobs, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=config.jobs, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         futures = [pool.submit(solve_shard, job) for job in todo]
         try:
             for fut in as_completed(futures):

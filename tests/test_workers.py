@@ -1,0 +1,59 @@
+"""Pool workers end when their parent is killed with SIGKILL."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+    return [int(p) for p in out.stdout.split()]
+
+
+def _is_worker(pid: int) -> bool:
+    try:
+        return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")  # a zombie nobody reaps has exited
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_pool_workers_exit_when_the_parent_is_killed(tmp_path):
+    cmd = [sys.executable, str(ROOT / "train.py"), "generate", "--n", "400", "--shard-size", "2",
+           "--jobs", "2", "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    try:
+        deadline = time.time() + 90
+        workers: list[int] = []
+        # both workers spawned and at work (each shard is written by an initialised worker)
+        while time.time() < deadline and (len(workers) < 2 or len(list(tmp_path.glob("shard_*.npz"))) < 4):
+            workers = [c for c in _children(proc.pid) if _is_worker(c)]
+            time.sleep(0.1)
+        assert len(workers) == 2, f"no two workers appeared: children {_children(proc.pid)}"
+        assert proc.poll() is None, "the run ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        time.sleep(2.0)
+        assert [w for w in workers if _alive(w)] == []
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever of this test's process group is left
+        except ProcessLookupError:
+            pass
