@@ -28,7 +28,9 @@ the NLP block solved, the scaled primal residual max_k s_k |x₁,k − x₂,k| i
 z of 0.998 relaxes a mode row by 20 px, so a small residual alone is no proof); at ``max_iter``
 iterations it returns found=False with status "iteration cap" (or "stalled" earlier, when the
 residual has stopped falling: ``stall_iter``). Each iteration (one MIQP + one NLP) counts as a
-trial. The placement is the NLP block's iterate x₂ (``extras["last_placement"]`` when not found).
+trial. ``time_limit`` bounds the whole call: no block starts after it, SCIP gets what is left of
+it, and IPOPT's cap is at most it (status "time limit"). The placement is the NLP block's iterate
+x₂ (``extras["last_placement"]`` when not found).
 A block that fails (SCIP error or no incumbent, IPOPT without a finite point) ends the run with
 found=False and a status naming the block.
 
@@ -74,15 +76,16 @@ class ADMMSettings:
     exact_tol: float | None = 1e-3  # ... and x2 with z rounded violates no exact row A–L by more (None: off)
     miqp_gap: float = 0.0  # SCIP limits/gap; > 0 lets SCIP stop at the previous incumbent (measured: stalls)
     nlp_mode_sums: bool = False  # add G's Σz = 1 rows to the NLP block (not in the paper's split)
-    miqp_time_limit: float = 10.0  # s per SCIP solve
+    time_limit: float = 60.0  # s, wall clock of a whole solve call: no block starts after it
+    miqp_time_limit: float = 10.0  # s per SCIP solve (less when the call's time is running out)
     nlp_time_limit: float = 10.0  # s per IPOPT solve
     nlp_max_iter: int = 1000  # IPOPT iteration cap per solve
     scip_params: Mapping[str, Any] = field(default_factory=dict)  # forwarded verbatim
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)  # forwarded verbatim (casadi names)
 
     def __post_init__(self) -> None:
-        for name in ("rho", "rho_max", "unit_scale", "binary_scale", "tol", "exact_tol", "miqp_time_limit",
-                     "nlp_time_limit"):  # fmt: skip
+        for name in ("rho", "rho_max", "unit_scale", "binary_scale", "tol", "exact_tol", "time_limit",
+                     "miqp_time_limit", "nlp_time_limit"):  # fmt: skip
             value = getattr(self, name)
             if value is None and name in ("binary_scale", "exact_tol"):
                 continue
@@ -173,7 +176,8 @@ class _MIQPBlock:
 
         m = pyscipopt.Model()
         m.hideOutput()
-        m.setParam("limits/time", float(settings.miqp_time_limit))
+        self.time_cap = float(settings.miqp_time_limit)
+        m.setParam("limits/time", self.time_cap)
         m.setParam("parallel/maxnthreads", 1)
         m.setParam("limits/gap", float(settings.miqp_gap))
         # measured on the block (6 instances × 3 weights, same optima): 0.9 s per solve with SCIP's
@@ -243,11 +247,15 @@ class _MIQPBlock:
         q, lin = (np.asarray(v, dtype=float).ravel() for v in self.f_coef(theta))
         self.fq, self.fl = q, lin
 
-    def solve(self, target: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray | None, str, float]:
-        """argmin f + Σ g (x − target)² over the block; (x or None, status, SCIP solving time)."""
+    def solve(
+        self, target: np.ndarray, weights: np.ndarray, time_limit: float
+    ) -> tuple[np.ndarray | None, str, float]:
+        """argmin f + Σ g (x − target)² over the block within ``time_limit`` s (and the settings' cap);
+        (x or None, status, SCIP solving time)."""
         import pyscipopt
 
         self.m.freeTransform()
+        self.m.setParam("limits/time", max(1e-3, min(self.time_cap, float(time_limit))))
         q = self.fq + weights
         lin = self.fl - 2 * weights * target
         # objective Σ q x² + lin x: q on the epigraph t of a continuous entry; z² = z for a binary
@@ -285,7 +293,8 @@ class _NLPBlock:
         opts: dict[str, Any] = {
             "print_time": False, "record_time": True, "error_on_fail": False,
             "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.linear_solver": "mumps",
-            "ipopt.max_iter": settings.nlp_max_iter, "ipopt.max_wall_time": float(settings.nlp_time_limit),
+            "ipopt.max_iter": settings.nlp_max_iter,
+            "ipopt.max_wall_time": float(min(settings.nlp_time_limit, settings.time_limit)),
         }  # fmt: skip
         opts.update(dict(settings.ipopt_options))
         nlp = {
@@ -392,10 +401,14 @@ class ADMMSolver:
         residuals: list[float] = []
         status, found, nlp_ok, it = "iteration cap", False, False, 0
         nlp_statuses: list[str] = []
+        deadline = start + s.time_limit
         for it in range(1, s.max_iter + 1):  # noqa: B007 (it is reported after the loop)
             # ---- mixed-integer block: modes and linear geometry near x2 − w ----
             t0 = time.perf_counter()
-            x1_new, miqp_status, t_scip = built.miqp.solve(x2 - w, weights)
+            if t0 >= deadline:
+                status, it = "time limit", it - 1
+                break
+            x1_new, miqp_status, t_scip = built.miqp.solve(x2 - w, weights, deadline - t0)
             miqp_time += time.perf_counter() - t0
             solver_time += t_scip
             if x1_new is None:
@@ -404,6 +417,9 @@ class ADMMSolver:
             x1 = x1_new
             # ---- nonlinear block: exact rotations and separation near x1 + w ----
             t0 = time.perf_counter()
+            if t0 >= deadline:
+                status = "time limit"
+                break
             x2_new, nlp_ok, nlp_status, t_ipopt = built.nlp.solve(theta, x1 + w, weights, x2)
             nlp_time += time.perf_counter() - t0
             solver_time += t_ipopt

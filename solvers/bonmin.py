@@ -8,15 +8,29 @@ IPOPT at the nodes). On this nonconvex problem B-BB is a heuristic: node NLPs ar
 Built once per (N, shelf) with Θ as parameter p; started from the manual guess (or any guess
 :class:`solvers.mpcc.MPCCSolver` accepts). A time-out or a failed solve is found=False.
 
+Time limit: ``time_limit`` bounds the wall clock of the whole ``solve`` call. Bonmin overruns its
+own ``bonmin.time_limit`` (seconds past it in the root's resolves and node NLPs) and cannot be
+interrupted, so each solve runs in a child process (:mod:`solvers._bonmin_worker`, started on the
+first call and kept) that is killed at the deadline: the call then returns found=False with status
+``"wall-clock limit"``, and a fresh child starts for the next call. Bonmin's own limit is set to
+``BONMIN_SHARE`` of it, so it usually stops first with its own answer. The child's fd 1 is
+/dev/null: no Bonmin log reaches stdout (``print_level > 0`` sends the logs to stderr).
+
 Bonmin options (forwarded verbatim, casadi names): ``"bonmin.algorithm"``, ``"bonmin.time_limit"``,
 ``"bonmin.node_limit"``, ``"bonmin.allowable_gap"``, ``"bonmin.num_resolve_at_root"``.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import select
+import subprocess
+import sys
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -29,6 +43,7 @@ from solvers.mpcc import BuiltNLP
 from solvers.result import SolveResult
 
 ALGORITHMS = ("B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP")
+BONMIN_SHARE = 0.7  # Bonmin's own time limit, as a share of the whole call's
 
 
 @dataclass(frozen=True)
@@ -36,9 +51,10 @@ class BonminSettings:
     """Settings of :class:`BonminSolver`."""
 
     algorithm: str = "B-BB"  # Bonmin algorithm; B-BB is the one meant for nonconvex problems
-    time_limit: float = 10.0  # s, Bonmin's wall-clock limit per solve
-    print_level: int = 0  # 0 silences Bonmin's B&B and node-NLP logs
+    time_limit: float = 10.0  # s, wall-clock bound of a whole solve call (see the module docstring)
+    print_level: int = 0  # 0 silences Bonmin's logs; > 0 prints them on stderr
     plugin_options: Mapping[str, Any] = field(default_factory=dict)  # forwarded verbatim
+    in_process: bool = False  # run Bonmin in this process: no hard bound, logs on fd 1 (the child's mode)
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -64,8 +80,9 @@ class BonminSettings:
     def casadi_options(self, n_vars: int, discrete: list[bool]) -> dict[str, Any]:
         opts: dict[str, Any] = {
             "print_time": False, "record_time": True, "error_on_fail": False, "discrete": discrete,
-            "bonmin.algorithm": self.algorithm, "bonmin.time_limit": float(self.time_limit),
+            "bonmin.algorithm": self.algorithm, "bonmin.time_limit": BONMIN_SHARE * float(self.time_limit),
             "bonmin.bb_log_level": self.print_level, "bonmin.nlp_log_level": self.print_level,
+            "bonmin.nlp_log_at_root": self.print_level,
             "bonmin.print_level": self.print_level, "bonmin.sb": "yes",
         }  # fmt: skip
         opts.update(dict(self.plugin_options))
@@ -81,6 +98,56 @@ class BonminSolver:
         self.settings = settings or BonminSettings()
         self.model_config = model_config or ModelConfig()
         self._built: dict[tuple[int, float, float], BuiltNLP] = {}
+        self._child: subprocess.Popen | None = None
+
+    def __del__(self) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """End the Bonmin child process, if one runs (the next solve starts another)."""
+        child, self._child = getattr(self, "_child", None), None
+        if child is not None and child.poll() is None:
+            child.kill()
+            child.wait()
+
+    def _start_child(self) -> subprocess.Popen:
+        root = str(Path(__file__).resolve().parents[1])
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+        return subprocess.Popen(
+            [sys.executable, "-m", "solvers._bonmin_worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=None if self.settings.print_level > 0 else subprocess.DEVNULL,
+            cwd=root,
+            env=env,
+        )
+
+    def _run_in_child(self, instance: Instance, x0: np.ndarray, deadline: float) -> dict[str, Any] | None:
+        """The child's answer, or None when the deadline passed first (the child is then killed)."""
+        if self._child is None or self._child.poll() is not None:
+            self._child = self._start_child()
+        child = self._child
+        settings = {**asdict(self.settings), "plugin_options": dict(self.settings.plugin_options)}
+        request = {
+            "instance": instance.to_dict(),
+            "theta": instance.theta.tolist(),
+            "x0": x0.tolist(),
+            "settings": settings,
+            "model_config": asdict(self.model_config),
+        }
+        assert child.stdin is not None and child.stdout is not None
+        try:
+            child.stdin.write((json.dumps(request) + "\n").encode())
+            child.stdin.flush()
+            ready, _, _ = select.select([child.stdout], [], [], max(0.0, deadline - time.perf_counter()))
+            line = child.stdout.readline() if ready else b""
+        except OSError:
+            line = b""
+        if not line:
+            self.close()
+            self._child = self._start_child()  # warm for the next call
+            return None
+        return json.loads(line)
 
     def _build(self, instance: Instance) -> BuiltNLP:
         key = shelf_key(instance)
@@ -123,15 +190,26 @@ class BonminSolver:
         x0 = np.clip(initial_guess_vector(model, instance, guess), built.lbx, built.ubx)
         lay = model.layout
         x0[lay.z_slice] = np.rint(x0[lay.z_slice])
-        try:
-            out = built.solver(x0=x0, p=theta, lbx=built.lbx, ubx=built.ubx, lbg=built.lbg, ubg=built.ubg)
-        except RuntimeError as e:  # the backend gave up without a result: data, not an exception
-            return SolveResult(False, None, None, f"backend error: {e}", trials=trial,
-                               wall_time=time.perf_counter() - start)  # fmt: skip
+        if self.settings.in_process:
+            try:
+                out = built.solver(x0=x0, p=theta, lbx=built.lbx, ubx=built.ubx, lbg=built.lbg, ubg=built.ubg)
+            except RuntimeError as e:  # the backend gave up without a result: data, not an exception
+                return SolveResult(False, None, None, f"backend error: {e}", trials=trial,
+                                   wall_time=time.perf_counter() - start)  # fmt: skip
+            stats = built.solver.stats()
+            x = np.asarray(out["x"], dtype=float).ravel()
+        else:
+            answer = self._run_in_child(instance, x0, start + self.settings.time_limit)
+            if answer is None:
+                return SolveResult(False, None, None, "wall-clock limit", trials=trial,
+                                   wall_time=time.perf_counter() - start)  # fmt: skip
+            if "error" in answer:
+                return SolveResult(False, None, None, f"backend error: {answer['error']}", trials=trial,
+                                   wall_time=time.perf_counter() - start)  # fmt: skip
+            stats = answer
+            x = np.asarray(answer["x"], dtype=float)
         wall = time.perf_counter() - start
-        stats = built.solver.stats()
         status = str(stats.get("return_status", "unknown"))
-        x = np.asarray(out["x"], dtype=float).ravel()
         finite = bool(np.all(np.isfinite(x)))
         found = bool(stats.get("success", False)) and finite
         if finite:

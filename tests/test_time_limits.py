@@ -1,0 +1,61 @@
+"""Solver time limits bound the wall clock of the whole call, and no solver output reaches stdout."""
+
+import time
+
+import numpy as np
+import pytest
+
+from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, sample_instance
+from solvers.admm import ADMMSettings, ADMMSolver
+from solvers.bonmin import BonminSettings, BonminSolver
+
+
+def _instance(offset: int):
+    return sample_instance(np.random.default_rng(TEST_SEED_OFFSET + offset), GeneratorConfig())
+
+
+@pytest.fixture(scope="module")
+def bonmin():
+    solver = BonminSolver(BonminSettings(time_limit=2.0))
+    yield solver
+    solver.close()
+
+
+# seeds 1, 2: Bonmin ran 4.7 s and 6.5 s against a 2 s bonmin.time_limit when it ran in-process
+@pytest.mark.parametrize("offset", [2, 1])
+def test_bonmin_returns_within_its_limit_and_prints_nothing(bonmin, capfd, offset):
+    inst = _instance(offset)
+    start = time.perf_counter()
+    result = bonmin.solve(inst, "manual")
+    assert time.perf_counter() - start <= 2.0 + 1.0
+    assert not result.found and result.placement is None and result.objective is None
+    out, _ = capfd.readouterr()
+    assert out == ""
+
+
+def test_bonmin_answers_again_after_a_call_was_cut_off(bonmin):
+    inst = _instance(2)
+    bonmin.solve(inst, "manual")  # cut off: the child is killed and a fresh one started
+    easy = BonminSolver(BonminSettings(time_limit=20.0))
+    try:
+        result = easy.solve(_instance(6), "manual")  # solved in 2.9 s before
+    finally:
+        easy.close()
+    assert result.found and result.status != "wall-clock limit"
+
+
+def test_admm_stops_at_its_overall_time_limit(capfd):
+    solver = ADMMSolver(ADMMSettings(time_limit=0.5))
+    inst = _instance(0)  # 8 iterations (not converged) in 1.2 s
+    solver.solve(inst, "manual")  # builds the blocks
+    start = time.perf_counter()
+    result = solver.solve(inst, "manual")
+    assert time.perf_counter() - start <= 0.5 + 1.0
+    assert result.status == "time limit" and not result.found
+    assert result.wall_time <= 1.5
+    assert capfd.readouterr().out == ""
+
+
+def test_admm_time_limit_is_validated():
+    with pytest.raises(ValueError, match="ADMMSettings.time_limit"):
+        ADMMSettings(time_limit=0.0)
