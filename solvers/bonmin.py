@@ -10,7 +10,7 @@ Built once per (N, shelf) with Θ as parameter p; started from the manual guess 
 
 Time limit: ``time_limit`` bounds the wall clock of the whole ``solve`` call. Bonmin overruns its
 own ``bonmin.time_limit`` (seconds past it in the root's resolves and node NLPs) and cannot be
-interrupted, so each solve runs in a child process (:mod:`solvers._bonmin_worker`, started on the
+interrupted, so each solve runs in a child process (``python -m solvers.bonmin``, started on the
 first call and kept) that is killed at the deadline: the call then returns found=False with status
 ``"wall-clock limit"``, and a fresh child starts for the next call. Bonmin's own limit is set to
 ``BONMIN_SHARE`` of it, so it usually stops first with its own answer. The child's fd 1 is
@@ -114,7 +114,7 @@ class BonminSolver:
         root = str(Path(__file__).resolve().parents[1])
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
         return subprocess.Popen(
-            [sys.executable, "-m", "solvers._bonmin_worker"],
+            [sys.executable, "-m", "solvers.bonmin"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=None if self.settings.print_level > 0 else subprocess.DEVNULL,
@@ -238,3 +238,52 @@ class BonminSolver:
             violations=violations,
             extras={"build_time": built.build_time, "last_placement": placement},
         )
+
+
+# ---- the child process: ``python -m solvers.bonmin`` ----
+# One JSON request per line on stdin (instance, Θ, start x0, settings, model config), one JSON answer
+# per line on the original stdout; fd 1 itself points at /dev/null (stderr when the settings ask for
+# logs), so no backend output reaches the parent's stdout or corrupts the answers. EOF ends it.
+def _serve() -> None:
+    answers = os.fdopen(os.dup(1), "w")
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the process
+    solvers: dict[str, Any] = {}
+    for line in sys.stdin:
+        request = json.loads(line)
+        if request["settings"].get("print_level", 0) > 0:
+            os.dup2(2, 1)
+        key = json.dumps([request["settings"], request["model_config"]], sort_keys=True)
+        if key not in solvers:
+            settings = BonminSettings(**{**request["settings"], "in_process": True})
+            solvers[key] = BonminSolver(settings, ModelConfig(**request["model_config"]))
+        built = solvers[key]._build(Instance.from_dict(request["instance"]))
+        try:
+            out = built.solver(x0=np.array(request["x0"]), p=np.array(request["theta"]), lbx=built.lbx,
+                               ubx=built.ubx, lbg=built.lbg, ubg=built.ubg)  # fmt: skip
+            stats = built.solver.stats()
+            answer = {
+                "x": [float(v) for v in np.asarray(out["x"], dtype=float).ravel()],
+                "return_status": str(stats.get("return_status", "unknown")),
+                "success": bool(stats.get("success", False)),
+                "t_wall_total": stats.get("t_wall_total"),
+                "build_time": built.build_time,
+            }
+        except RuntimeError as e:
+            answer = {"error": str(e)}
+        os.dup2(devnull, 1)
+        answers.write(json.dumps(answer, allow_nan=True) + "\n")
+        answers.flush()
+
+
+if __name__ == "__main__":
+    if sys.platform.startswith("linux"):  # die with the parent even in the middle of a solve
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL(None).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    _serve()
