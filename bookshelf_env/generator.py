@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bookshelf_env.geometry import Book, Shelf, outside_distance, vertices, wrap_angle
+from bookshelf_env.geometry import BOOK_SIZE_RANGE_PX, Book, Shelf, outside_distance, vertices, wrap_angle
 from bookshelf_env.instance import Instance
 from bookshelf_env.physics import PhysicsConfig, ShelfWorld, settle
 
@@ -57,8 +57,11 @@ class GeneratorConfig:
             raise ValueError(f"GeneratorConfig.n_books must be an int in 1..8, got {self.n_books!r}")
         for name in ("width_range", "height_range"):
             lo, hi = getattr(self, name)
-            if not (0 < lo <= hi):
-                raise ValueError(f"GeneratorConfig.{name} must satisfy 0 < lo <= hi, got {(lo, hi)}")
+            if not (BOOK_SIZE_RANGE_PX[0] <= lo <= hi <= BOOK_SIZE_RANGE_PX[1]):
+                raise ValueError(
+                    f"GeneratorConfig.{name} must satisfy {BOOK_SIZE_RANGE_PX[0]:g} <= lo <= hi <= "
+                    f"{BOOK_SIZE_RANGE_PX[1]:g} (BOOK_SIZE_RANGE_PX), got {(lo, hi)}"
+                )
         if not 0.0 <= self.straight_accept_probability <= 1.0:
             raise ValueError(
                 "GeneratorConfig.straight_accept_probability must be in [0, 1], got "

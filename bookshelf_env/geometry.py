@@ -22,6 +22,22 @@ _CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
 
 THETA_STRIDE = 5  # entries of Θ per stored book
 
+# The sizes the physics stays valid for (checked by Book, Shelf and Instance, so by from_dict,
+# from_theta and verify too). A book's collision shape is its rectangle with corners rounded inwards
+# by PhysicsConfig.corner_radius (< 5 px): at 2 × that radius pymunk's moment of inertia is zero and
+# it aborts the interpreter, so books are at least 10 px, as the generator draws them. The upper
+# bounds keep pymunk's numbers finite and meaningful (verify does not simulate beyond 1e4 px).
+BOOK_SIZE_RANGE_PX = (10.0, 1000.0)  # a book's width and height
+SHELF_SIZE_RANGE_PX = (10.0, 10_000.0)  # the shelf's width and height
+POSE_LIMIT_PX = 10_000.0  # |x| and |y| of a stored pose or a before-scene pose
+
+
+def check_length(where: str, value: float, bounds: tuple[float, float]) -> None:
+    """Raise a ValueError naming ``where`` unless ``value`` is a finite length within ``bounds``."""
+    lo, hi = bounds
+    if not np.isfinite(value) or not lo <= value <= hi:
+        raise ValueError(f"{where} must be a finite length in [{lo:g}, {hi:g}] px, got {value!r}")
+
 
 @dataclass(frozen=True)
 class Shelf:
@@ -32,9 +48,7 @@ class Shelf:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"Shelf.{name} must be a positive finite length in px, got {value!r}")
+            check_length(f"Shelf.{name}", getattr(self, name), SHELF_SIZE_RANGE_PX)
 
     @property
     def left(self) -> float:
@@ -54,9 +68,7 @@ class Book:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"Book.{name} must be a positive finite length in px, got {value!r}")
+            check_length(f"Book.{name}", getattr(self, name), BOOK_SIZE_RANGE_PX)
 
 
 def wrap_angle(theta: np.ndarray | float) -> np.ndarray | float:

@@ -7,15 +7,24 @@ from typing import Any
 
 import numpy as np
 
-from bookshelf_env.geometry import Book, Shelf, pack_theta, unpack_theta, wrap_angle
+from bookshelf_env.geometry import POSE_LIMIT_PX, Book, Shelf, pack_theta, unpack_theta, wrap_angle
 
 
 def _frozen_array(values: Any, shape_tail: int, name: str) -> np.ndarray:
-    arr = np.array(values, dtype=float)
+    try:
+        arr = np.array(values, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name} must be an (n, {shape_tail}) array of numbers: {e}") from e
     if arr.ndim != 2 or arr.shape[1] != shape_tail:
         raise ValueError(f"{name} must have shape (n, {shape_tail}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    far = np.argwhere(np.abs(arr[:, :2]) > POSE_LIMIT_PX)
+    if far.size:
+        row, col = far[0]
+        raise ValueError(
+            f"{name}[{row}] {'xy'[col]} must be within ±{POSE_LIMIT_PX:g} px, got {arr[row, col]!r}"
+        )
     arr.setflags(write=False)
     return arr
 
@@ -72,7 +81,12 @@ class Instance:
 
     @classmethod
     def from_theta(cls, theta: np.ndarray, shelf: Shelf | None = None) -> Instance:
-        """An instance known only by its observation Θ (no before-scene)."""
+        """An instance known only by its observation Θ (no before-scene).
+
+        Raises:
+            ValueError: Θ is not 5N + 2 long, or a size or pose is outside the ranges of
+                :mod:`bookshelf_env.geometry` (``BOOK_SIZE_RANGE_PX``, ``POSE_LIMIT_PX``).
+        """
         sizes, poses, in_hand = unpack_theta(theta)
         poses[:, 2] = wrap_angle(poses[:, 2])
         return cls(
@@ -102,7 +116,7 @@ class Instance:
             stored = tuple(Book(float(s["width"]), float(s["height"])) for s in data["stored"])
             poses = [(float(s["x"]), float(s["y"]), float(s["theta"])) for s in data["stored"]]
             in_hand = Book(float(data["in_hand"]["width"]), float(data["in_hand"]["height"]))
-        except (KeyError, TypeError) as e:
+        except (KeyError, TypeError, ValueError) as e:
             raise ValueError(
                 "an instance dict needs shelf {width, height}, stored [{width, height, x, y, "
                 "theta}], in_hand {width, height} and optionally before_placement; "
