@@ -32,21 +32,33 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")  # a zombie nobody reaps has exited
 
 
+def _commands(out: Path) -> dict[str, tuple[list[str], int]]:
+    """Each script on a job long enough to kill, and how many files in ``out`` show its workers at work."""
+    generate = ["train.py", "generate", "--n", "400", "--shard-size", "2", "--jobs", "2", "--out", str(out),
+                "--no-progress"]  # fmt: skip
+    evaluate = ["evaluate.py", "--methods", "admm", "--n-test", "60", "--jobs", "2", "--out", str(out)]
+    return {"generate": (generate, 4), "evaluate": (evaluate, 0)}
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_pool_workers_exit_when_the_parent_is_killed(tmp_path):
-    cmd = [sys.executable, str(ROOT / "train.py"), "generate", "--n", "400", "--shard-size", "2",
-           "--jobs", "2", "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+@pytest.mark.parametrize("script", ["generate", "evaluate"])
+def test_pool_workers_exit_when_the_parent_is_killed(tmp_path, script):
+    argv, files = _commands(tmp_path)[script]
     proc = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
-    )
+        [sys.executable, *argv], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )  # fmt: skip
     try:
         deadline = time.time() + 90
         workers: list[int] = []
         # both workers spawned and at work (each shard is written by an initialised worker)
-        while time.time() < deadline and (len(workers) < 2 or len(list(tmp_path.glob("shard_*.npz"))) < 4):
+        while time.time() < deadline and (
+            len(workers) < 2 or len(list(tmp_path.glob("shard_*.npz"))) < files
+        ):
             workers = [c for c in _children(proc.pid) if _is_worker(c)]
             time.sleep(0.1)
         assert len(workers) == 2, f"no two workers appeared: children {_children(proc.pid)}"
+        time.sleep(1.0)  # past their start-up
         assert proc.poll() is None, "the run ended before it could be killed"
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
