@@ -1,12 +1,13 @@
 """bookshelf_env: the BookPlace world — instances, physics, the verifier and the Gymnasium env.
 
 Importing this package registers ``BookPlace-v0``; ``gym.make("bookshelf_env:BookPlace-v0")``
-imports it for you.
+imports it for you. ``BookPlaceVec-v0`` is the same env whose ``gym.make_vec`` resets on the same
+step (``bookshelf_env.vector``).
 """
 
 import gymnasium as gym
 
-from bookshelf_env.env import BookPlaceEnv, action_to_placement, placement_to_action
+from bookshelf_env.env import BookPlaceEnv, DeltaScale, action_to_placement, placement_to_action
 from bookshelf_env.generator import (
     TEST_SEED_OFFSET,
     GenerationError,
@@ -17,15 +18,25 @@ from bookshelf_env.generator import (
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.physics import PhysicsConfig
+from bookshelf_env.vector import make_vec_env
 from bookshelf_env.verify import Tolerances, Verdict, Violation, verify
 
 ENV_ID = "BookPlace-v0"
+VEC_ENV_ID = "BookPlaceVec-v0"
 
 if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point="bookshelf_env.env:BookPlaceEnv")
+if VEC_ENV_ID not in gym.registry:
+    gym.register(
+        id=VEC_ENV_ID,
+        entry_point="bookshelf_env.env:BookPlaceEnv",
+        vector_entry_point="bookshelf_env.vector:make_vec_env",
+    )
 
 __all__ = [
     "ENV_ID",
+    "VEC_ENV_ID",
+    "DeltaScale",
     "TEST_SEED_OFFSET",
     "Book",
     "BookPlaceEnv",
@@ -41,5 +52,6 @@ __all__ = [
     "shelf_for",
     "placement_to_action",
     "sample_instance",
+    "make_vec_env",
     "verify",
 ]

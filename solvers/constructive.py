@@ -16,46 +16,13 @@ import time
 
 import numpy as np
 
-from bookshelf_env.geometry import Shelf, vertices
+from bookshelf_env.gap import GAP_CLEARANCE_PX as GAP_CLEARANCE_PX
+from bookshelf_env.gap import gap_placement as gap_placement
+from bookshelf_env.gap import in_hand_footprint as in_hand_footprint
+from bookshelf_env.geometry import Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import objective
 from solvers.result import SolveResult
-
-GAP_CLEARANCE_PX = 1.0  # free space kept on each side of a book put in a gap
-
-
-def in_hand_footprint(instance: Instance) -> tuple[float, float, float] | None:
-    """(floor width, centre height, θ) of the book in hand: upright when it fits under the shelf's
-    top, else lying on its side (θ = π/2); None when it fits neither way."""
-    w, h = instance.sizes[-1]
-    if h <= instance.shelf.height:
-        return float(w), float(h) / 2, 0.0
-    if w <= instance.shelf.height:
-        return float(h), float(w) / 2, float(np.pi / 2)
-    return None
-
-
-def gap_placement(instance: Instance, clearance: float = GAP_CLEARANCE_PX) -> np.ndarray | None:
-    """Stored books unmoved, the book in hand upright (lying, if it is taller than the shelf) in the
-    widest fitting gap; None if none fits."""
-    footprint = in_hand_footprint(instance)
-    if footprint is None:
-        return None
-    width, y, angle = footprint
-    sizes = instance.sizes
-    verts = vertices(sizes[:-1], instance.stored_poses)
-    spans = sorted((float(v[:, 0].min()), float(v[:, 0].max())) for v in verts)
-    # Free intervals: from each right edge (or the left wall) to the next left edge (or the wall).
-    best: tuple[float, float] | None = None
-    reach = instance.shelf.left
-    for lo, hi in [*spans, (instance.shelf.right, instance.shelf.right)]:
-        if lo - reach >= width + 2 * clearance and (best is None or lo - reach > best[1] - best[0]):
-            best = (reach, lo)
-        reach = max(reach, hi)
-    if best is None:
-        return None
-    x = (best[0] + best[1]) / 2
-    return np.vstack([instance.stored_poses, [x, y, angle]])
 
 
 def upright_placement(instance: Instance) -> np.ndarray | None:

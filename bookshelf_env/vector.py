@@ -1,0 +1,40 @@
+"""Vector BookPlace envs that reset on the same step (every step is a whole episode).
+
+Gymnasium's default autoreset (next step) spends every other step of a one-step env on a reset
+that pays 0.0 and is not an episode. ``make_vec_env`` and the registered ``BookPlaceVec-v0``
+(``gym.make_vec("BookPlaceVec-v0", n, **env_kwargs)``) default to ``AutoresetMode.SAME_STEP``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+VECTORIZATION_MODES = ("sync", "async")
+
+
+def make_vec_env(
+    num_envs: int,
+    vectorization_mode: str = "sync",
+    autoreset_mode: gym.vector.AutoresetMode = gym.vector.AutoresetMode.SAME_STEP,
+    **env_kwargs: Any,
+) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of ``BookPlace-v0`` (built with ``env_kwargs``), same-step autoreset.
+
+    Raises:
+        ValueError: ``num_envs`` is not a positive int, or an unknown vectorization mode.
+    """
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    if vectorization_mode not in VECTORIZATION_MODES:
+        raise ValueError(
+            f"vectorization_mode must be one of {VECTORIZATION_MODES}, got {vectorization_mode!r}"
+        )
+    return gym.make_vec(
+        "BookPlace-v0",
+        num_envs=num_envs,
+        vectorization_mode=vectorization_mode,
+        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode(autoreset_mode)},
+        **env_kwargs,
+    )
