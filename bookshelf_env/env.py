@@ -63,7 +63,7 @@ def violation_score(verdict: Verdict) -> float:
 
 
 def dense_reward(verdict: Verdict, scale: float) -> float:
-    """The dense reward of a verdict: the sparse one on success, else ``-1 - S / (1 + S)`` in (-2, -1]
+    """The dense reward of a verdict: the sparse one on success, else ``-1 - S / (1 + S)`` in (-2, -1)
     with S = :func:`violation_score` (``-2`` when S is infinite)."""
     if verdict.success:
         return -verdict.cost / scale
@@ -163,7 +163,8 @@ class BookPlaceEnv(gym.Env):
 
     ## Episode End
     Every episode is one step: ``terminated=True``, ``truncated=False``. ``info`` holds the
-    ``Verdict`` (``None`` for a non-finite action, with ``info["invalid_action"]`` saying why).
+    ``Verdict`` (``None`` for a non-finite action, with ``info["invalid_action"]`` saying why) and
+    ``info["success"]``, the verdict's success (False for a non-finite action).
 
     ## Arguments
     ``gym.make("BookPlace-v0", n_books=3, generator_config=None, tolerances=None,
