@@ -215,3 +215,17 @@ def test_the_default_vector_autoreset_is_the_one_the_helper_avoids():
         assert np.all(rewards == 0.0) and not terminated.any()  # the wasted reset step
     finally:
         envs.close()
+
+
+def test_the_rl_modes_benchmark_runs_and_writes_its_table(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    from benchmarks.rl_modes import main
+
+    rows = main(
+        ["--algos", "ppo", "--reward-modes", "dense", "--action-modes", "delta"]
+        + ["--timesteps", "64", "--n-eval", "2", "--out", str(tmp_path)]
+    )
+    assert [r["method"] for r in rows] == ["constructive", "delta zero action", "ppo"]
+    assert rows[0]["success_pct"] == 100.0
+    assert (tmp_path / "results.jsonl").read_text().count("\n") == 1
+    assert "| ppo | dense | delta |" in capsys.readouterr().out
