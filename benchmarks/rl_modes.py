@@ -31,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import bookshelf_env  # noqa: E402, F401  registers BookPlace-v0
-from bookshelf_env import TEST_SEED_OFFSET, Instance, sample_instance, verify  # noqa: E402
+from bookshelf_env import TEST_SEED_OFFSET, DeltaScale, Instance, sample_instance, verify  # noqa: E402
 from bookshelf_env.env import ACTION_MODES, REWARD_MODES  # noqa: E402
 from bookshelf_env.gap import default_placement  # noqa: E402
 from solvers.constructive import constructive_placement  # noqa: E402
@@ -48,6 +48,7 @@ class Args:
     n_eval: int = 100  # test instances
     seed: int = 0
     out: Path = Path("runs/rl_modes")
+    delta_scale: DeltaScale | None = None  # the delta mode's scale; None is DeltaScale()
 
     def __post_init__(self) -> None:
         for name, values, allowed in (
@@ -96,13 +97,20 @@ def _progress_callback(total: int, label: str):
     return Progress()
 
 
+def _env_kwargs(reward_mode: str, action_mode: str, args: Args) -> dict:
+    kwargs = {"reward_mode": reward_mode, "action_mode": action_mode}
+    if action_mode == "delta" and args.delta_scale is not None:
+        kwargs["delta_scale"] = args.delta_scale
+    return kwargs
+
+
 def train(algo: str, reward_mode: str, action_mode: str, args: Args):
     """One SB3 model trained on ``BookPlace-v0`` with these modes."""
     import torch
     from stable_baselines3 import PPO, SAC
 
     torch.set_num_threads(1)
-    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)
+    env = gym.make("BookPlace-v0", **_env_kwargs(reward_mode, action_mode, args))
     if algo == "ppo":
         model = PPO(
             "MlpPolicy", env, n_steps=256, batch_size=64, gamma=0.0, seed=args.seed, verbose=0, device="cpu"
@@ -128,11 +136,9 @@ def judge(placements: list[np.ndarray | None], instances: list[Instance]) -> dic
     }
 
 
-def model_placements(
-    model, reward_mode: str, action_mode: str, instances: list[Instance]
-) -> list[np.ndarray]:
+def model_placements(model, env_kwargs: dict, instances: list[Instance]) -> list[np.ndarray]:
     """The deterministic action's placement on each instance, through the env's own mapping."""
-    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode).unwrapped
+    env = gym.make("BookPlace-v0", **env_kwargs).unwrapped
     out = []
     for inst in instances:
         obs, _ = env.reset(options={"instance": inst})
@@ -161,8 +167,11 @@ def run(args: Args) -> list[dict]:
             "reward_mode": reward_mode,
             "action_mode": action_mode,
             "timesteps": args.timesteps,
+            "delta_scale": str(args.delta_scale or DeltaScale()) if action_mode == "delta" else None,
             "train_s": round(train_s, 1),
-            **judge(model_placements(model, reward_mode, action_mode, instances), instances),
+            **judge(
+                model_placements(model, _env_kwargs(reward_mode, action_mode, args), instances), instances
+            ),
         }
         print(f"  -> {row}", flush=True)
         rows.append(row)
@@ -178,12 +187,14 @@ def print_table(rows: list[dict], args: Args) -> None:
     print(f"\n{args.n_eval} test instances (seeds TEST_SEED_OFFSET + {args.seed} + i), N = 3\n")
     print("| method | reward | action | steps | train s | verified success | mean cost (px², successes) |")
     print("|---|---|---|---|---|---|---|")
+    scale = args.delta_scale or DeltaScale()
     for r in rows:
         cost = "—" if np.isnan(r["mean_cost"]) else f"{r['mean_cost']:.1f}"
         print(
             f"| {r['method']} | {r.get('reward_mode', '—')} | {r.get('action_mode', '—')} | "
             f"{r.get('timesteps', '—')} | {r.get('train_s', '—')} | {r['success_pct']:.0f} % | {cost} |"
         )
+    print(f"\ndelta scale per action unit: {scale.x_px} px, {scale.y_px} px, {scale.theta_rad} rad")
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -197,6 +208,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--n-eval", type=int, default=Args.n_eval)
     parser.add_argument("--seed", type=int, default=Args.seed)
     parser.add_argument("--out", type=Path, default=Args.out)
+    parser.add_argument(
+        "--delta-scale", type=float, nargs=3, metavar=("X_PX", "Y_PX", "THETA_RAD"), default=None,
+        help="the delta mode's scale per action unit (default DeltaScale(): 20 10 0.25)",
+    )  # fmt: skip
     ns = parser.parse_args(argv)
     args = Args(
         tuple(ns.algos),
