@@ -221,6 +221,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         ns.n_eval,
         ns.seed,
         ns.out,
+        None if ns.delta_scale is None else DeltaScale(*ns.delta_scale),
     )
     return run(args)
 

@@ -229,3 +229,14 @@ def test_the_rl_modes_benchmark_runs_and_writes_its_table(tmp_path, capsys):
     assert rows[0]["success_pct"] == 100.0
     assert (tmp_path / "results.jsonl").read_text().count("\n") == 1
     assert "| ppo | dense | delta |" in capsys.readouterr().out
+
+
+def test_the_rl_modes_benchmark_passes_its_delta_scale_on(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from benchmarks.rl_modes import main
+
+    rows = main(
+        ["--algos", "ppo", "--reward-modes", "sparse", "--action-modes", "delta"]
+        + ["--delta-scale", "2", "1", "0.02", "--timesteps", "64", "--n-eval", "1", "--out", str(tmp_path)]
+    )
+    assert rows[-1]["delta_scale"] == str(DeltaScale(2.0, 1.0, 0.02))
