@@ -142,7 +142,8 @@ def check_theta(theta: np.ndarray, width: int) -> np.ndarray:
     return arr
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's bytes, read in 1 MiB blocks (artifacts and dataset shards)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -166,7 +167,7 @@ def save_artifact(path: Path, meta: ArtifactMeta, arrays: Mapping[str, np.ndarra
     tmp = path / (ARRAYS_FILE + ".tmp")
     with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to the temporary name
         np.savez(f, **values)
-    meta = replace(meta, format=ARTIFACT_FORMAT, arrays_sha256=_sha256(tmp))
+    meta = replace(meta, format=ARTIFACT_FORMAT, arrays_sha256=file_sha256(tmp))
     text = json.dumps(asdict(meta), indent=2)  # before any rename: a non-JSON setting fails here
     os.replace(tmp, path / ARRAYS_FILE)
     tmp = path / (META_FILE + ".tmp")

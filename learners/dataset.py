@@ -28,7 +28,6 @@ and a generated range may not cross it.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import subprocess
@@ -43,6 +42,7 @@ from typing import Any, Literal
 import numpy as np
 
 from bookshelf_env.generator import TEST_SEED_OFFSET
+from learners.base import file_sha256
 
 FORMAT_VERSION = 2  # 2: the MPCC label's multipliers lam_x, lam_g per row (primal-dual warm starts)
 LABELS = ("mpcc", "miqp")
@@ -267,6 +267,11 @@ COLUMNS = (
 )
 
 
+def _sidecar_text(job: ShardJob, path: Path) -> str:
+    """A shard's sidecar: what it holds and the SHA-256 of its bytes."""
+    return json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": file_sha256(path)})
+
+
 def solve_shard(job: ShardJob) -> tuple[str, int, float]:
     """Label a shard's seeds and write it atomically; returns (name, rows, seconds)."""
     start = time.perf_counter()
@@ -284,18 +289,10 @@ def solve_shard(job: ShardJob) -> tuple[str, int, float]:
     # the sidecar goes first: a shard in place always has the sidecar of its own content
     _write_atomically(
         Path(job.directory) / job.sidecar,
-        json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": _sha256(tmp)}),
+        _sidecar_text(job, tmp),
     )
     os.replace(tmp, final)
     return job.name, len(rows), time.perf_counter() - start
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _write_atomically(path: Path, text: str) -> None:
@@ -341,7 +338,7 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
         raise FileNotFoundError(f"{path} does not exist")
     side = _read_sidecar(job)
     if side is not None:
-        digest = _sha256(path)
+        digest = file_sha256(path)
         if digest != side["sha256"]:
             raise CorruptShardError(
                 path, f"its SHA-256 is {digest[:12]}…, the sidecar recorded {side['sha256'][:12]}…"
@@ -381,7 +378,7 @@ def _shard_status(job: ShardJob) -> str:
     if side is None:  # an older shard whose seeds check out: record its checksum from now on
         _write_atomically(
             Path(job.directory) / job.sidecar,
-            json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": _sha256(path)}),
+            _sidecar_text(job, path),
         )
     return "done"
 
