@@ -116,8 +116,8 @@ def test_freeing_the_vertex_cells_makes_foreign_candidates_feasible_more_often(l
     assert own.found and relaxed.found and relaxed.objective <= own.objective + 1e-3
 
 
-def test_pinning_must_keep_the_modes():
-    with pytest.raises(ValueError, match="pinned"):
-        PinnedQPSettings(pinned=("theta", "a"))
-    with pytest.raises(ValueError, match="pinned"):
-        PinnedQPSettings(pinned=("modes", "cells"))
+def test_only_the_vertex_cells_may_be_unpinned():
+    for bad in (("theta", "a"), ("modes", "cells"), ("modes", "theta"), ("modes", "a", "v"), ("modes",)):
+        with pytest.raises(ValueError, match="pinned"):
+            PinnedQPSettings(pinned=bad)
+    assert PinnedQPSettings(pinned=("modes", "theta", "a", "v")) == PinnedQPSettings()

@@ -58,20 +58,23 @@ class PinnedQPSettings:
     # and the cell's 4 McCormick inequalities, the same feasible set with a smaller KKT system
     product_form: str = "envelope"
     backend_options: Mapping[str, Any] = field(default_factory=dict)  # forwarded verbatim
-    # which bit groups of the candidate are pinned: the modes always; a gridded scalar whose group is
-    # not pinned ranges over the hull of its sections (its chord / McCormick box is the whole range).
-    # The paper pins all 130 bits; ("modes", "theta", "a") frees the vertex cells, the bits a nearest
-    # neighbour gets wrong most often (shared/design/verified-route.md)
+    # which bit groups of the candidate are pinned: all of them (the paper's 130 bits) or all but the
+    # vertex cells ("v"), the bits a nearest neighbour gets wrong most often (verified-route.md); an
+    # unpinned v ranges over the hull of its cells, its McCormick envelope over the whole range (a
+    # true relaxation). The modes, θ and a must stay pinned: a square (r00², r10², a²) is replaced by
+    # its section's chord as an equality, which over the hull of all sections contradicts the
+    # unit-circle rows (for r10 on [−1, 1] the chord is σ = 1), so every candidate would be infeasible
     pinned: tuple[str, ...] = PIN_GROUPS
 
     def __post_init__(self) -> None:
         if (
             not isinstance(self.pinned, tuple)
-            or "modes" not in self.pinned
             or set(self.pinned) - set(PIN_GROUPS)
+            or not ({"modes", "theta", "a"} <= set(self.pinned))
         ):
             raise ValueError(
-                f"PinnedQPSettings.pinned must be a tuple of {PIN_GROUPS} with 'modes', got {self.pinned!r}"
+                f"PinnedQPSettings.pinned must be {PIN_GROUPS} or ('modes', 'theta', 'a') (only the vertex "
+                f"cells may be unpinned: the chords of θ and a are no relaxation), got {self.pinned!r}"
             )
         if not isinstance(self.backend, str) or not (
             self.backend in PERSISTENT_BACKENDS or self.backend.startswith("qpsolvers:")
