@@ -136,6 +136,10 @@ class BookPlaceEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``options`` accepts only ``"instance"`` (an Instance or its dict)."""
+        if seed is not None and (
+            not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0
+        ):
+            raise ValueError(f"reset's seed must be None or an int >= 0, got {seed!r}")
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - {"instance"}
@@ -166,7 +170,10 @@ class BookPlaceEnv(gym.Env):
         """Judge one placement of all books; the episode then ends."""
         if self.instance is None or self._done:
             raise RuntimeError("call reset() before step(): every BookPlace episode is one step long")
-        a = np.asarray(action, dtype=np.float64)
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise ValueError(f"action must be an array of {self.action_space.shape[0]} numbers: {e}") from e
         if a.shape != self.action_space.shape:
             raise ValueError(
                 f"action must have shape {self.action_space.shape} (N+1 books × x, y, θ in [-1, 1]), "

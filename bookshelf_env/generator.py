@@ -16,11 +16,20 @@ p = 0.87. For other N, measure q the same way; where q <= c the cap does not bin
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from bookshelf_env.geometry import BOOK_SIZE_RANGE_PX, Book, Shelf, outside_distance, vertices, wrap_angle
+from bookshelf_env.geometry import (
+    BOOK_SIZE_RANGE_PX,
+    POSE_LIMIT_PX,
+    Book,
+    Shelf,
+    outside_distance,
+    vertices,
+    wrap_angle,
+)
 from bookshelf_env.instance import Instance
 from bookshelf_env.physics import PhysicsConfig, ShelfWorld, settle
 
@@ -55,13 +64,34 @@ class GeneratorConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.n_books, int) or not 1 <= self.n_books <= 8:
             raise ValueError(f"GeneratorConfig.n_books must be an int in 1..8, got {self.n_books!r}")
+        for name in ("y_jitter", "rest_frames", "max_attempts"):
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or isinstance(value, bool):
+                raise ValueError(f"GeneratorConfig.{name} must be an int, got {value!r}")
+        if not 0 <= self.y_jitter <= POSE_LIMIT_PX:
+            raise ValueError(
+                f"GeneratorConfig.y_jitter must be in [0, {POSE_LIMIT_PX:g}] px, got {self.y_jitter}"
+            )
         for name in ("width_range", "height_range"):
-            lo, hi = getattr(self, name)
+            value = getattr(self, name)
+            if not (
+                isinstance(value, tuple | list)
+                and len(value) == 2
+                and all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in value)
+            ):
+                raise ValueError(f"GeneratorConfig.{name} must be a pair (lo, hi) of ints, got {value!r}")
+            lo, hi = value
             if not (BOOK_SIZE_RANGE_PX[0] <= lo <= hi <= BOOK_SIZE_RANGE_PX[1]):
                 raise ValueError(
                     f"GeneratorConfig.{name} must satisfy {BOOK_SIZE_RANGE_PX[0]:g} <= lo <= hi <= "
                     f"{BOOK_SIZE_RANGE_PX[1]:g} (BOOK_SIZE_RANGE_PX), got {(lo, hi)}"
                 )
+        for name in ("straight_accept_probability", "inside_tolerance"):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Real) or not np.isfinite(value):
+                raise ValueError(f"GeneratorConfig.{name} must be a finite number, got {value!r}")
+        if isinstance(self.max_tilt, numbers.Real) and self.max_tilt > np.pi:
+            raise ValueError(f"GeneratorConfig.max_tilt must be at most π rad, got {self.max_tilt!r}")
         if not 0.0 <= self.straight_accept_probability <= 1.0:
             raise ValueError(
                 "GeneratorConfig.straight_accept_probability must be in [0, 1], got "
@@ -75,11 +105,18 @@ class GeneratorConfig:
             "ke_threshold",
         ):
             value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
+            if not isinstance(value, numbers.Real) or not np.isfinite(value) or value <= 0:
                 raise ValueError(f"GeneratorConfig.{name} must be positive, got {value!r}")
         if self.max_attempts < 1 or self.rest_frames < 1:
             raise ValueError("GeneratorConfig.max_attempts and rest_frames must be >= 1")
+        if self.shelf is not None and not isinstance(self.shelf, Shelf):
+            raise ValueError(f"GeneratorConfig.shelf must be a Shelf or None, got {self.shelf!r}")
         shelf = self.resolved_shelf
+        if shelf.width / (self.n_books + 1) < 11.0:  # the starting scene's gaps need 11 px a book
+            raise ValueError(
+                f"GeneratorConfig.shelf width {shelf.width:g} px leaves under 11 px for each of "
+                f"{self.n_books + 1} books"
+            )
         if (self.n_books + 1) * self.width_range[1] > shelf.width or self.height_range[1] > shelf.height:
             raise ValueError(
                 f"shelf {shelf.width}x{shelf.height} px cannot hold {self.n_books + 1} upright books "

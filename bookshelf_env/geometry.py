@@ -142,7 +142,10 @@ def pack_theta(stored_sizes: np.ndarray, stored_poses: np.ndarray, in_hand: np.n
 
 def unpack_theta(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of :func:`pack_theta`: (stored sizes (N, 2: W, H), stored poses (N, 3), in-hand (W, H))."""
-    theta = np.asarray(theta, dtype=float)
+    try:
+        theta = np.asarray(theta, dtype=float)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise ValueError(f"Θ must be a 1-D vector of 5N + 2 numbers: {e}") from e
     if theta.ndim != 1 or theta.size < THETA_STRIDE + 2 or (theta.size - 2) % THETA_STRIDE:
         raise ValueError(f"Θ must be a 1-D vector of 5N + 2 entries (17 for N = 3), got shape {theta.shape}")
     blocks = theta[:-2].reshape(-1, THETA_STRIDE)

@@ -13,7 +13,7 @@ from bookshelf_env.geometry import POSE_LIMIT_PX, Book, Shelf, pack_theta, unpac
 def _frozen_array(values: Any, shape_tail: int, name: str) -> np.ndarray:
     try:
         arr = np.array(values, dtype=float)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise ValueError(f"{name} must be an (n, {shape_tail}) array of numbers: {e}") from e
     if arr.ndim != 2 or arr.shape[1] != shape_tail:
         raise ValueError(f"{name} must have shape (n, {shape_tail}), got {arr.shape}")
@@ -88,7 +88,8 @@ class Instance:
                 :mod:`bookshelf_env.geometry` (``BOOK_SIZE_RANGE_PX``, ``POSE_LIMIT_PX``).
         """
         sizes, poses, in_hand = unpack_theta(theta)
-        poses[:, 2] = wrap_angle(poses[:, 2])
+        with np.errstate(invalid="ignore"):  # an infinite θ becomes NaN, refused as not finite
+            poses[:, 2] = wrap_angle(poses[:, 2])
         return cls(
             shelf=shelf or Shelf(),
             stored=tuple(Book(float(w), float(h)) for w, h in sizes),
@@ -116,7 +117,7 @@ class Instance:
             stored = tuple(Book(float(s["width"]), float(s["height"])) for s in data["stored"])
             poses = [(float(s["x"]), float(s["y"]), float(s["theta"])) for s in data["stored"]]
             in_hand = Book(float(data["in_hand"]["width"]), float(data["in_hand"]["height"]))
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, IndexError, TypeError, ValueError, OverflowError) as e:
             raise ValueError(
                 "an instance dict needs shelf {width, height}, stored [{width, height, x, y, "
                 "theta}], in_hand {width, height} and optionally before_placement; "

@@ -134,7 +134,10 @@ def check_placement(instance: Instance, placement: np.ndarray) -> np.ndarray:
     Raises:
         ValueError: wrong shape, or a NaN or infinite entry.
     """
-    arr = np.asarray(placement, dtype=float)
+    try:
+        arr = np.asarray(placement, dtype=float)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise ValueError(f"a placement must be an (N+1, 3) array of numbers: {e}") from e
     expected = (instance.n_books + 1, 3)
     if arr.shape != expected:
         raise ValueError(

@@ -1,0 +1,82 @@
+"""The fuzz suite (issue 16, item 6): every public entry point under hypothesis-drawn inputs.
+
+Each target runs in its own worker process (``python -m tests.fuzz_targets TARGET N SEED``, see
+``tests/fuzz_targets.py``), so an interpreter abort in pymunk's C library is a negative return
+code here, naming the target, instead of a dead test run. Asserted per target: no abort, all N
+cases run, no exception outside the target's documented types, every refusal's message naming its
+field. The default run fuzzes a bounded number of cases; CI's slow stage the full 10 000 library
+cases (2000 per library target) plus 50 per CLI.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+LIBRARY = ("from_theta", "from_dict", "verify", "env", "generator")
+CLIS = ("evaluate_cli", "train_cli")
+
+
+def _fuzz(target: str, n: int, seed: int, timeout: float) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    out = subprocess.run(
+        [sys.executable, "-m", "tests.fuzz_targets", target, str(n), str(seed)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+    assert out.returncode >= 0, (
+        f"the {target} fuzz worker was killed by signal {-out.returncode} (an interpreter abort):\n"
+        f"{out.stderr[-3000:]}"
+    )
+    lines = out.stdout.strip().splitlines()
+    assert lines, f"the {target} fuzz worker printed no counts (exit {out.returncode}):\n{out.stderr[-3000:]}"
+    counts = json.loads(lines[-1])
+    print(json.dumps({k: v for k, v in counts.items() if k != "failures"}))
+    assert not counts["failures"], f"{target}: {len(counts['failures'])} failures, first:\n" + json.dumps(
+        counts["failures"][0], indent=1
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert counts["cases"] == n, counts
+    return counts
+
+
+@pytest.mark.parametrize("target", LIBRARY)
+def test_fuzz_library_bounded(target):
+    _fuzz(target, 100, seed=0, timeout=120)
+
+
+@pytest.mark.parametrize("target", CLIS)
+def test_fuzz_cli_bounded(target):
+    _fuzz(target, 5, seed=0, timeout=300)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target", LIBRARY)
+def test_fuzz_library_full(target):
+    _fuzz(target, 2000, seed=1, timeout=900)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target", CLIS)
+def test_fuzz_cli_full(target):
+    _fuzz(target, 50, seed=1, timeout=1800)
+
+
+@pytest.mark.xfail(
+    strict=True, reason="gym.make calls render_mode.endswith before BookPlaceEnv can refuse it"
+)
+def test_known_gym_make_rejects_a_non_str_render_mode_with_a_value_or_type_error():
+    import gymnasium as gym
+
+    import bookshelf_env  # noqa: F401
+
+    with pytest.raises((ValueError, TypeError)):
+        gym.make("BookPlace-v0", render_mode=3)
