@@ -120,7 +120,10 @@ class Args:
         if self.mpcc_strategy:
             from policies.pipelines import check_strategy
 
-            check_strategy(self.mpcc_strategy)
+            try:
+                check_strategy(self.mpcc_strategy)
+            except ValueError as e:
+                raise ValueError(f"--mpcc-strategy: {e}") from None
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
