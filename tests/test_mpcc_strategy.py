@@ -109,17 +109,25 @@ def test_cascade_falls_back_when_verify_rejects_the_first_point():
     assert Cascade([first, second], reject="status").solve(inst, "g").placement is good
 
 
-def test_solver_policy_counts_candidates_not_attempts():
-    from policies import SolverPolicy
+class Proposer:
+    """Three named candidates, best first."""
 
+    def propose(self, theta, k):
+        return ["a", "b", "c"][:k]
+
+
+def _scene():
+    """An easy instance, a placement verify accepts and one it rejects (two books overlap)."""
     inst = easy_instance()
     good = np.vstack([inst.stored_poses, [60.0, inst.in_hand.height / 2, 0.0]])
     bad = np.vstack([inst.stored_poses, inst.stored_poses[:1]])
+    return inst, good, bad
 
-    class Proposer:
-        def propose(self, theta, k):
-            return ["a", "b", "c"][:k]
 
+def test_solver_policy_counts_candidates_not_attempts():
+    from policies import SolverPolicy
+
+    inst, good, bad = _scene()
     first, second = Scripted(bad), Scripted(good)
     res = SolverPolicy(Cascade([first, second]), proposer=Proposer(), k=3).solve(inst)
     assert res.trials == 1 and res.placement is good and len(first.calls) == 1  # stopped at candidate 1
@@ -129,14 +137,7 @@ def test_solver_policy_counts_candidates_not_attempts():
 def test_rounds_try_every_candidate_with_the_first_solver_before_the_second():
     from policies import SolverPolicy
 
-    inst = easy_instance()
-    good = np.vstack([inst.stored_poses, [60.0, inst.in_hand.height / 2, 0.0]])
-    bad = np.vstack([inst.stored_poses, inst.stored_poses[:1]])
-
-    class Proposer:
-        def propose(self, theta, k):
-            return ["a", "b", "c"][:k]
-
+    inst, good, bad = _scene()
     first, second = Scripted(bad), Scripted(good)
     res = SolverPolicy(first, proposer=Proposer(), k=3, then=(second,)).solve(inst)
     assert [g for g, _ in first.calls] == ["a", "b", "c"] and second.calls == [("a", 4)]
