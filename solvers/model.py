@@ -359,25 +359,45 @@ class BookshelfModel:
         exactly the MIBLP's for that mode assignment, and ``"integrality"`` reports how far the
         given z was from binary. Without it, z is used as given and G includes that distance.
         """
+        x, theta, integrality = self._violation_point(x, theta, round_binaries)
+        out = dict.fromkeys(FAMILIES, 0.0)
+        for row in self.rows(x, theta):
+            value = float(row.expr)
+            out[row.family] = max(out[row.family], row.lb - value, value - row.ub)
+        return self._with_bounds(out, x, integrality, round_binaries)
+
+    def _violation_point(
+        self, x: np.ndarray, theta: np.ndarray, round_binaries: bool
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """(x with z rounded if asked, Θ checked, how far z was from binary): where rows are evaluated."""
         x, theta = self.check_x(x).copy(), self._check_theta(theta)
         zs = self.layout.z_slice
         integrality = float(np.max(np.minimum(np.abs(x[zs]), np.abs(1 - x[zs]))))
         if round_binaries:
             x[zs] = np.rint(np.clip(x[zs], 0, 1))
-        out = dict.fromkeys(FAMILIES, 0.0)
-        for row in self.rows(x, theta):
-            value = float(row.expr)
-            out[row.family] = max(out[row.family], row.lb - value, value - row.ub)
-        lb, ub = self.bounds()
+        return x, theta, integrality
+
+    def _with_bounds(
+        self, out: dict[str, float], x: np.ndarray, integrality: float, round_binaries: bool
+    ) -> dict[str, float]:
+        """Add the bound families B and D (other boxes are not in A–L) and the integrality entry."""
+        lb, ub = self._bounds
         box = np.maximum(lb - x, x - ub)
-        for name in ("B", "D"):  # bounds that are families; other boxes are not in A–L
-            idx = self._bound_indices(name)
+        for name, idx in self._bound_index.items():
             out[name] = max(out[name], float(box[idx].max(initial=0.0)))
         if round_binaries:
             out["integrality"] = integrality
         else:
             out["G"] = max(out["G"], integrality)
         return out
+
+    @cached_property
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.bounds()
+
+    @cached_property
+    def _bound_index(self) -> dict[str, np.ndarray]:
+        return {name: self._bound_indices(name) for name in ("B", "D")}
 
     @cached_property
     def residuals(self) -> Residuals:
@@ -416,29 +436,15 @@ class Residuals:
         self.families = [f for f in FAMILIES if f in fam]
         # rows come family by family (model.rows extends per family): contiguous slices
         self.starts = np.array([fam.index(f) for f in self.families])
-        self.box_lb, self.box_ub = model.bounds()
-        self.box_idx = {name: model._bound_indices(name) for name in ("B", "D")}
 
     def __call__(self, x: np.ndarray, theta: np.ndarray, round_binaries: bool = True) -> dict[str, float]:
-        model = self.model
-        x, theta = model.check_x(x).copy(), model._check_theta(theta)
-        zs = model.layout.z_slice
-        integrality = float(np.max(np.minimum(np.abs(x[zs]), np.abs(1 - x[zs]))))
-        if round_binaries:
-            x[zs] = np.rint(np.clip(x[zs], 0, 1))
+        x, theta, integrality = self.model._violation_point(x, theta, round_binaries)
         values = np.asarray(self.function(x, theta), dtype=float).ravel()
         worst = np.maximum(np.maximum(self.lb - values, values - self.ub), 0.0)
         per_family = np.maximum.reduceat(worst, self.starts)
         out = dict.fromkeys(FAMILIES, 0.0)
         out.update({f: float(v) for f, v in zip(self.families, per_family, strict=True)})
-        box = np.maximum(self.box_lb - x, x - self.box_ub)
-        for name, idx in self.box_idx.items():
-            out[name] = max(out[name], float(box[idx].max(initial=0.0)))
-        if round_binaries:
-            out["integrality"] = integrality
-        else:
-            out["G"] = max(out["G"], integrality)
-        return out
+        return self.model._with_bounds(out, x, integrality, round_binaries)
 
 
 # ---- helpers shared by the families ----
