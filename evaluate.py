@@ -35,7 +35,7 @@ from tqdm import tqdm
 from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_instance, verify
 from policies import available_policies, fitted_learner, make_policy, policy_spec
 from policies.cli import add_dataclass_arguments, dataclass_values
-from policies.registry import PolicySpec, add_spec, takes_option
+from policies.registry import PolicySpec, add_spec, learner_cache, takes_option
 from solvers.result import SolveResult
 
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
@@ -240,13 +240,12 @@ def policy_for(args: Args, method: str, size: int):
         spec = policy_spec(method)
         learner = None
         if spec.needs_data:
-            path = None
-            if spec.cache is not None:
-                path = args.data_dir / "learners" / f"{spec.cache}_n{args.n_books}_{size}"
-            # a cached artifact is loaded; an old pickle one (state.pkl) is refitted, never read
-            have = path is not None and (path / "meta.json").exists() and not (path / "state.pkl").exists()
-            data = None if have else training_data(args, size)
-            learner = fitted_learner(method, data, path, n_books=args.n_books, refit_legacy=True)
+            # a cached artifact is loaded (an old pickle one refitted, never read); the training
+            # data are labelled only when a fit is needed
+            path = learner_cache(method, args.data_dir / "learners", args.n_books, size)
+            learner = fitted_learner(
+                method, lambda: training_data(args, size), path, n_books=args.n_books, refit_legacy=True
+            )
         options = {}
         if args.mpcc_strategy and takes_option(method, "mpcc_strategy"):
             options["mpcc_strategy"] = args.mpcc_strategy

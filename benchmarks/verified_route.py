@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bookshelf_env import TEST_SEED_OFFSET, sample_instance, verify  # noqa: E402
 from policies import fitted_learner, make_policy, policy_spec  # noqa: E402
 from policies.cli import add_dataclass_arguments, dataclass_values  # noqa: E402
+from policies.registry import learner_cache  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -54,10 +55,10 @@ def _policy(name: str, size: int, data_dir: Path):
         return make_policy(name)
     from learners.dataset import load
 
-    path = data_dir / "learners" / f"{spec.cache}_n3_{size}" if spec.cache else None
-    data = None
-    if path is None or not (path / "meta.json").exists() or (path / "state.pkl").exists():
-        data = load(data_dir / "n3_mpcc", allow_partial=True).solved(size)
+    def data():
+        return load(data_dir / "n3_mpcc", allow_partial=True).solved(size)
+
+    path = learner_cache(name, data_dir / "learners", 3, size)
     return make_policy(name, learner=fitted_learner(name, data, path, refit_legacy=True))
 
 

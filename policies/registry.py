@@ -174,15 +174,20 @@ def fitted_learner(
 ) -> Any:
     """The learner of ``name`` fitted on ``data``; with ``path``, loaded from there or fitted and saved there.
 
-    A learner that trains with checkpoints (``fit_to``, CoCo) resumes an interrupted fit at ``path``.
-    An artifact of the old pickle format is never read: it raises ``LegacyArtifactError``, or with
-    ``refit_legacy`` (a cache, like evaluate.py's) is fitted anew from ``data`` and replaced.
+    ``data`` may be a zero-argument callable that returns the training set: it is called only when a
+    fit is needed, so a cached artifact costs no labelling. A learner that trains with checkpoints
+    (``fit_to``, CoCo) resumes an interrupted fit at ``path``. An artifact of the old pickle format
+    is never read: it raises ``LegacyArtifactError``, or with ``refit_legacy`` (a cache, like
+    evaluate.py's) is fitted anew from ``data`` and replaced.
     """
     from learners.base import LegacyArtifactError
 
+    def training_set() -> Any:
+        return data() if callable(data) else data
+
     learner = make_learner(name)
     if path is None:
-        return learner.fit(data)
+        return learner.fit(training_set())
     path = Path(path)
     if (path / "meta.json").exists():
         try:
@@ -191,13 +196,21 @@ def fitted_learner(
             if not refit_legacy or data is None:
                 raise
             print(f"{path} holds an old-format (pickle) learner, which is not read: fitting it anew")
-    if data is None:
+    train = training_set()
+    if train is None:
         raise ValueError(f"no learner artifact in {path} and no training data to fit one")
     if hasattr(learner, "fit_to"):
-        return learner.fit_to(path, data, True)
-    learner.fit(data)
+        return learner.fit_to(path, train, True)
+    learner.fit(train)
     learner.save(path)
     return learner
+
+
+def learner_cache(name: str, root: str | Path, n_books: int, size: int) -> Path | None:
+    """Where a slow-to-fit learner of ``name`` (``PolicySpec.cache``) is kept under ``root``; None
+    for learners that are fitted afresh each time (KNN)."""
+    spec = policy_spec(name)
+    return None if spec.cache is None else Path(root) / f"{spec.cache}_n{n_books}_{size}"
 
 
 def make_policy(
