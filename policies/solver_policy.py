@@ -122,65 +122,63 @@ class SolverPolicy:
                 "make_policy('mpcc_constructive')"
             )
         start = time.perf_counter()
-        solver_time = 0.0
-        claimed = False  # the paper's rule: some candidate's solver status was success
+        times = {"solve": 0.0, "backend": 0.0, "verify": 0.0}  # s, see extras["time_split"]
+
+        def attempt(solver: Solver, guess: Any, trial: int) -> SolveResult:
+            t0 = time.perf_counter()
+            res = solver.solve(instance, guess, trial=trial)
+            inner = float(res.extras.get("verify_time", 0.0))  # a Cascade choosing points
+            times["solve"] += time.perf_counter() - t0 - inner
+            times["verify"] += inner
+            times["backend"] += res.solver_time
+            return res
+
+        def verified(res: SolveResult) -> bool:
+            if res.extras.get("verify_success") is True:
+                return True  # the solver (a Cascade) verified this very placement already
+            t0 = time.perf_counter()
+            ok = res.placement is not None and verify(instance, res.placement).success
+            times["verify"] += time.perf_counter() - t0
+            return ok
+
         result: SolveResult | None = None
         candidates = self._candidates(instance)
         proposal_time = time.perf_counter() - start
-        solve_time = verify_time = 0.0
         accepted = False
         round_: int | None = None
         attempts = [(r, s, guess) for r, s in enumerate((self.solver, *self.then), 1) for guess in candidates]
         head = min(self.rank_first, len(candidates))
         ranked: list[SolveResult] = []
         if head > 1:  # solve the first candidates up front, then judge them cheapest first
-            t0 = time.perf_counter()
-            first = enumerate(candidates[:head], start=1)
-            ranked = [self.solver.solve(instance, g, trial=i) for i, g in first]
-            solve_time += time.perf_counter() - t0
-            solver_time += sum(r.solver_time for r in ranked)
-            claimed = any(r.found for r in ranked)
+            ranked = [attempt(self.solver, g, i) for i, g in enumerate(candidates[:head], start=1)]
             ranked.sort(key=lambda r: (not r.found, r.objective if r.objective is not None else np.inf))
+        claimed = any(r.found for r in ranked)  # the paper's rule: some candidate's solver status was success
         n_done = 0
         for index, (stage, solver, guess) in enumerate(attempts):
             round_ = stage
-            t0 = time.perf_counter()
             if index < len(ranked):
                 result = replace(ranked[index], trials=head)
                 n_done = head
             else:
                 n_done += 1
-                result = solver.solve(instance, guess, trial=n_done)
-                inner_verify = float(result.extras.get("verify_time", 0.0))  # a Cascade choosing points
-                solve_time += time.perf_counter() - t0 - inner_verify
-                verify_time += inner_verify
-                solver_time += result.solver_time
+                result = attempt(solver, guess, n_done)
                 claimed = claimed or result.found
-            t1 = time.perf_counter()
             if self.stop_on == "solver":
                 accepted = result.found
             elif index == len(attempts) - 1 and not self.fallback:
                 break  # the last candidate is returned whatever verify says: no need to ask it
-            elif result.extras.get("verify_success") is True:
-                accepted = True  # the solver (a Cascade) verified this very placement already
             else:
-                accepted = result.placement is not None and verify(instance, result.placement).success
-                verify_time += time.perf_counter() - t1
+                accepted = verified(result)
             if accepted:
                 break
         stage_used = 0
         for stage_used, last_resort in enumerate(self.fallback if not accepted else (), start=1):
             n_done += 1
-            result = last_resort.solve(instance, None, trial=n_done)
-            solver_time += result.solver_time
-            if stage_used == len(self.fallback):
+            result = attempt(last_resort, None, n_done)
+            if stage_used == len(self.fallback) or verified(result):
                 break  # the safety net's answer stands whatever verify says
-            t1 = time.perf_counter()
-            good = result.placement is not None and verify(instance, result.placement).success
-            verify_time += time.perf_counter() - t1
-            if good:
-                break
         fallback_used = bool(self.fallback) and stage_used == len(self.fallback)
+        solver_time = times["backend"]
         if result is None:  # the proposer had nothing to offer: a failed solve, not a crash
             result = SolveResult(False, None, None, "no candidates proposed", trials=0)
         extras = {
@@ -190,12 +188,7 @@ class SolverPolicy:
             "fallback_stage": stage_used,
             "round": None if stage_used else round_,
             # s per query: proposer, solver calls (backend + Python around it), verifies choosing
-            "time_split": {
-                "proposal": proposal_time,
-                "solve": solve_time,
-                "backend": solver_time,
-                "verify": verify_time,
-            },
+            "time_split": {"proposal": proposal_time, **times},
         }
         result = replace(
             result, wall_time=time.perf_counter() - start, solver_time=solver_time, extras=extras
