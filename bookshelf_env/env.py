@@ -13,7 +13,7 @@ from bookshelf_env.gap import default_placement
 from bookshelf_env.generator import GeneratorConfig, sample_instance
 from bookshelf_env.geometry import Shelf
 from bookshelf_env.instance import Instance
-from bookshelf_env.render import render_scene
+from bookshelf_env.render import HumanWindow, render_scene
 from bookshelf_env.verify import Tolerances, Verdict, verify
 
 FAILURE_REWARD = -2.0  # any failed placement; every success earns more (at least -1)
@@ -170,8 +170,10 @@ class BookPlaceEnv(gym.Env):
     ``gym.make("BookPlace-v0", n_books=3, generator_config=None, tolerances=None,
     render_mode=None, reward_mode="sparse", action_mode="absolute", delta_scale=None)``:
 
-    * ``render_mode="rgb_array"`` draws the scene, marking overlaps in red and books moved by
-      physics in magenta.
+    * ``render_mode="rgb_array"`` draws the scene, marking each violation the verdict names
+      (``bookshelf_env.render.VIOLATION_COLOURS``: overlaps red, books moved by physics magenta,
+      ...). ``render_mode="human"`` shows the same picture in a pygame window at every reset and
+      step (the ``human`` extra; headless: ``SDL_VIDEODRIVER=dummy``).
     * ``reward_mode``: ``"sparse"`` or ``"dense"`` (see Rewards).
     * ``action_mode``: ``"absolute"`` or ``"delta"`` (see Action Space).
     * ``delta_scale``: a ``DeltaScale`` (px, px, rad per action unit) for the delta mode; None is
@@ -189,7 +191,7 @@ class BookPlaceEnv(gym.Env):
       are named options that leave the default behaviour unchanged.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
 
     def __init__(
         self,
@@ -218,7 +220,7 @@ class BookPlaceEnv(gym.Env):
                 f"n_books={n_books} disagrees with generator_config.n_books={generator_config.n_books}"
             )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
         self.n_books = n_books
         self.generator_config = generator_config
         self.tolerances = tolerances or Tolerances()
@@ -239,6 +241,7 @@ class BookPlaceEnv(gym.Env):
         self._verdict: Verdict | None = None
         self._done = True
         self._default: np.ndarray | None = None
+        self._window = HumanWindow(fps=self.metadata["render_fps"]) if render_mode == "human" else None
 
     def to_placement(self, action: np.ndarray) -> np.ndarray:
         """The (N+1, 3) placement a (clipped) action stands for in this env's action mode."""
@@ -288,6 +291,8 @@ class BookPlaceEnv(gym.Env):
             raise ValueError(f"the instance's Θ {obs.tolist()} lies outside the observation space")
         self.instance, self._placement, self._verdict, self._done = instance, None, None, False
         self._default = default_placement(instance) if self.action_mode == "delta" else None
+        if self.render_mode == "human":
+            self.render()
         return obs, {"instance": instance}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -322,13 +327,26 @@ class BookPlaceEnv(gym.Env):
             reward = dense_reward(verdict, scale)
         else:
             reward = -verdict.cost / scale if verdict.success else FAILURE_REWARD
+        if self.render_mode == "human":
+            self.render()
         return obs, float(reward), True, False, info
 
     def render(self) -> np.ndarray | None:
-        """The current scene as an RGB array (``render_mode="rgb_array"``), else None."""
+        """The current scene as an RGB array (``render_mode="rgb_array"``); shown in the window and
+        None with ``render_mode="human"``; None without a render mode."""
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
             return None
         if self.instance is None:
             raise RuntimeError("call reset() before render()")
-        return render_scene(self.instance, self._placement, self._verdict)
+        frame = render_scene(self.instance, self._placement, self._verdict)
+        if self._window is not None:
+            self._window.show(frame)
+            return None
+        return frame
+
+    def close(self) -> None:
+        """Close the pygame window of ``render_mode="human"``, if one is open."""
+        if self._window is not None:
+            self._window.close()
+        super().close()

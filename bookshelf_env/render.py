@@ -1,8 +1,14 @@
 """Headless pictures of a shelf: the instance, a placement, and what the verifier found wrong.
 
-Stored books are blue, the book in hand orange. Books in an overlapping pair are outlined in red;
-a book the stability test moved gets its final pose drawn as a magenta outline. Without a
-placement the book in hand is drawn above the shelf, "in the hand".
+Stored books are blue, the book in hand orange. Every violation a ``Verdict`` names is marked in
+its colour (:data:`VIOLATION_COLOURS`): books in an overlapping pair, outside the shelf or upside
+down are outlined (upside down also crossed), a book above the floor gets a line down to the
+floor, and a book the stability test moved, turned or lost from the floor gets its final pose
+drawn as an outline. Without a placement the book in hand is drawn above the shelf, "in the
+hand".
+
+:class:`HumanWindow` shows frames in a pygame window (``render_mode="human"``; the ``human``
+extra). Headless machines can use ``SDL_VIDEODRIVER=dummy``.
 """
 
 from __future__ import annotations
@@ -17,9 +23,20 @@ _WALL = (70, 70, 70)
 _BACKGROUND = (250, 250, 245)
 _STORED = (120, 160, 220)
 _IN_HAND = (240, 160, 60)
-_OVERLAP = (220, 30, 30)
-_MOVED = (200, 0, 200)
 _OUTLINE = (30, 30, 30)
+
+# colour (RGB) of each violation kind a Verdict names; moved and turned books share the final-pose ring
+VIOLATION_COLOURS: dict[str, tuple[int, int, int]] = {
+    "overlap": (220, 30, 30),
+    "outside_shelf": (0, 150, 150),
+    "not_on_floor": (0, 140, 0),
+    "upside_down": (130, 70, 0),
+    "moved_by_physics": (200, 0, 200),
+    "turned_by_physics": (200, 0, 200),
+    "fell_off_floor": (110, 0, 230),
+}
+_OUTLINED = ("outside_shelf", "upside_down", "overlap")  # drawn in this order: the last one shows
+_FINAL_POSE = ("moved_by_physics", "turned_by_physics", "fell_off_floor")
 
 
 def render_scene(
@@ -73,32 +90,89 @@ def render_scene(
     else:
         poses = np.asarray(placement, dtype=float)
     verts = vertices(instance.sizes, poses)
-    flagged: set[int] = set()
-    if verdict is not None:
-        for v in verdict.violations:
-            if v.kind == "overlap":
-                flagged.update(v.books)
+    violations = list(verdict.violations) if verdict is not None else []
+    outline: dict[int, tuple[int, int, int]] = {}
+    for kind in _OUTLINED:
+        for v in violations:
+            if v.kind == kind:
+                outline.update({i: VIOLATION_COLOURS[kind] for i in v.books})
+    thick, thin = max(1, int(scale * 1.2)), max(1, int(scale * 0.4))
     for i in range(n + 1):
         colour = _IN_HAND if i == n else _STORED
-        line = _OVERLAP if i in flagged else _OUTLINE
         draw.polygon(
             to_image(verts[i]),
             fill=colour,
-            outline=line,
-            width=max(1, int(scale * (1.2 if i in flagged else 0.4))),
+            outline=outline.get(i, _OUTLINE),
+            width=thick if i in outline else thin,
         )
+    for v in violations:
+        i = v.books[0]
+        if v.kind == "upside_down":  # a cross over the book
+            ring = to_image(verts[i])
+            draw.line([ring[0], ring[2]], fill=VIOLATION_COLOURS[v.kind], width=thick)
+            draw.line([ring[1], ring[3]], fill=VIOLATION_COLOURS[v.kind], width=thick)
+        elif v.kind == "not_on_floor":  # the gap from the lowest corner down to the floor
+            low = verts[i][np.argmin(verts[i][:, 1])]
+            gap = to_image(np.array([low, [low[0], 0.0]]))
+            draw.line(gap, fill=VIOLATION_COLOURS[v.kind], width=thick)
     if verdict is not None and verdict.stability is not None:
-        moved = {
-            v.books[0] for v in verdict.violations if v.kind in ("moved_by_physics", "turned_by_physics")
-        }
-        if moved:
-            final = vertices(instance.sizes, verdict.stability.final_poses)
-            for i in sorted(moved):
+        final = vertices(instance.sizes, verdict.stability.final_poses)
+        for kind in _FINAL_POSE:
+            for i in sorted({v.books[0] for v in violations if v.kind == kind}):
                 ring = to_image(final[i])
-                draw.line([*ring, ring[0]], fill=_MOVED, width=max(1, int(scale * 0.8)))
+                draw.line([*ring, ring[0]], fill=VIOLATION_COLOURS[kind], width=max(1, int(scale * 0.8)))
     return np.asarray(image, dtype=np.uint8)
 
 
 def save_png(image: np.ndarray, path: str) -> None:
     """Write an RGB array as a PNG file."""
     Image.fromarray(image).save(path)
+
+
+class HumanWindow:
+    """A pygame window that shows RGB frames (``render_mode="human"``), opened on the first frame.
+
+    Raises:
+        ImportError: pygame is missing (``pip install 'bookplace[human]'``).
+    """
+
+    def __init__(self, title: str = "BookPlace-v0", fps: float = 2.0) -> None:
+        self.title, self.fps = title, fps
+        self._screen = None
+        self._clock = None
+
+    def show(self, frame: np.ndarray) -> None:
+        """Draw ``frame`` (H × W × 3 uint8), resizing the window to it, and keep the window responsive."""
+        try:
+            import pygame
+        except ImportError as e:
+            raise ImportError(
+                "render_mode='human' needs pygame: pip install 'bookplace[human]' (on a machine "
+                "without a display, also set SDL_VIDEODRIVER=dummy)"
+            ) from e
+        height, width = frame.shape[:2]
+        if self._screen is None:
+            pygame.display.init()  # the display only: no audio device is opened
+            pygame.display.set_caption(self.title)
+            self._clock = pygame.time.Clock()
+        if self._screen is None or self._screen.get_size() != (width, height):
+            self._screen = pygame.display.set_mode((width, height))
+        surface = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
+        self._screen.blit(surface, (0, 0))
+        pygame.event.pump()
+        pygame.display.flip()
+        self._clock.tick(self.fps)
+
+    @property
+    def is_open(self) -> bool:
+        """Whether a window was opened and not closed yet."""
+        return self._screen is not None
+
+    def close(self) -> None:
+        """Close the window (nothing happens if none was opened)."""
+        if self._screen is None:
+            return
+        import pygame
+
+        pygame.display.quit()
+        self._screen = None
