@@ -17,7 +17,6 @@ parses arguments, keeps the files and writes the tables and plots.
 from __future__ import annotations
 
 import argparse
-import csv
 import hashlib
 import json
 import os
@@ -33,9 +32,9 @@ import numpy as np
 from tqdm import tqdm
 
 from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_instance, verify
-from policies import available_policies, fitted_learner, make_policy, policy_spec
+from policies import available_policies, fitted_learner, make_policy, policy_spec, report
 from policies.cli import add_dataclass_arguments, dataclass_values
-from policies.registry import PolicySpec, add_spec, learner_cache, takes_option
+from policies.registry import PolicySpec, add_spec, learner_artifact, learner_cache, takes_option
 from solvers.result import SolveResult
 
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
@@ -95,6 +94,14 @@ class Args:
     overwrite: bool = field(
         default=False, metadata={"help": "start --out afresh instead of resuming its results.jsonl"}
     )
+    learner_path: Path | None = field(
+        default=None,
+        metadata={
+            "help": "evaluate this learner artifact (train.py fit --out DIR) instead of fitting one: "
+            "--methods must name data-driven methods that use its kind of learner, --n-books its N; "
+            "the records' data size is the artifact's, --sizes is ignored"
+        },
+    )
 
     def __post_init__(self) -> None:
         known = available_policies()
@@ -117,6 +124,14 @@ class Args:
             )
         if any(s < 1 for s in self.sizes):
             raise ValueError(f"--sizes must be positive, got {self.sizes}")
+        if self.learner_path is not None:
+            plain = [m for m in self.methods if not policy_spec(m).needs_data]
+            if not self.methods or plain:
+                raise ValueError(
+                    "--learner-path needs --methods naming data-driven methods only (e.g. knn_mpcc for a "
+                    f"train.py fit --learner knn artifact), got {list(self.methods) or 'none'}"
+                    + (f"; {plain} use no learner" if plain else "")
+                )
         if self.mpcc_strategy:
             from policies.pipelines import check_strategy
 
@@ -233,13 +248,50 @@ def training_data(args: Args, size: int):
     return solved_training_set(args.data_dir / f"n{args.n_books}_mpcc", size, args.n_books, args.jobs)
 
 
+def artifact_meta(args: Args) -> dict[str, Any]:
+    """The meta.json of ``--learner-path`` (its data size and checksum).
+
+    Raises:
+        InputError: the folder holds no readable learner artifact.
+    """
+    from learners.base import META_FILE
+
+    path = args.learner_path / META_FILE
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise InputError(
+            f"--learner-path {args.learner_path} holds no readable learner artifact ({e}); expected the "
+            "folder train.py fit --out wrote (meta.json and arrays.npz)"
+        ) from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("data_size"), int):
+        raise InputError(f"--learner-path: {path} is not a learner artifact's meta (no integer data_size)")
+    return meta
+
+
+def trained_learner(args: Args, method: str):
+    """The ``--learner-path`` artifact loaded for ``method``, checked to fit it and N.
+
+    Raises:
+        InputError: no artifact there, or one of another learner kind, N or candidate setting.
+    """
+    from learners.base import ArtifactError
+
+    try:
+        return learner_artifact(method, args.learner_path, args.n_books)
+    except (ArtifactError, FileNotFoundError) as e:
+        raise InputError(f"--learner-path: {e} (--methods {method}, --n-books {args.n_books})") from None
+
+
 def policy_for(args: Args, method: str, size: int):
     """The method's policy for ``size``, built once per process; slow learners are cached on disk."""
     key = (method, size)
     if key not in _POLICIES:
         spec = policy_spec(method)
         learner = None
-        if spec.needs_data:
+        if spec.needs_data and args.learner_path is not None:
+            learner = trained_learner(args, method)
+        elif spec.needs_data:
             # a cached artifact is loaded (an old pickle one refitted, never read); the training
             # data are labelled only when a fit is needed
             path = learner_cache(method, args.data_dir / "learners", args.n_books, size)
@@ -262,6 +314,8 @@ def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]], str]) -
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
         rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver)
+        if args.learner_path is not None and spec.needs_data:
+            rec["learner_path"] = str(args.learner_path)
         out.append({**rec, "identity": identity})
     return out
 
@@ -290,6 +344,9 @@ def run_identity(args: Args, spec: PolicySpec) -> str:
         "training_data": str(args.data_dir / f"n{args.n_books}_mpcc") if spec.needs_data else None,
         "mpcc_strategy": args.mpcc_strategy if takes_option(spec.name, "mpcc_strategy") else None,
     }
+    if args.learner_path is not None and spec.needs_data:  # a given artifact: its arrays decide
+        what["training_data"] = None
+        what["learner_artifact"] = artifact_meta(args)["arrays_sha256"]
     blob = json.dumps(what, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 
@@ -339,6 +396,12 @@ def run(args: Args) -> list[dict]:
     tmp.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
     os.replace(tmp, path)
     methods = args.methods or tuple(available_policies())
+    if args.learner_path is not None:
+        for method in methods:
+            trained_learner(args, method)  # a mismatched artifact fails here, before any solving
+        sizes: tuple[int, ...] = (artifact_meta(args)["data_size"],)
+    else:
+        sizes = args.sizes
     jobs = []
     identities = {}
     for method in methods:
@@ -352,7 +415,7 @@ def run(args: Args) -> list[dict]:
         if spec.needs_before_scene and args.theta_file is not None:
             print(f"skipping {method}: it reads the before-scene, which a Θ file does not carry")
             continue
-        for size in args.sizes if spec.needs_data else (0,):
+        for size in sizes if spec.needs_data else (0,):
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s, identity) not in done]
             if todo and spec.needs_data and args.jobs > 1:
                 policy_for(args, method, size)  # data and learners are made (and cached) once, here
@@ -385,180 +448,22 @@ def run(args: Args) -> list[dict]:
     ]
 
 
-# ---- summary ---------------------------------------------------------------------------------
+# ---- summary (the tables and figures are policies.report's) -------------------------------------
 
 
-SUMMARY_COLUMNS = [
-    "method",
-    "data_size",
-    "n",
-    "verified_success",
-    "solver_success",
-    "any_candidate_claimed",
-    "fallback_used",
-    "avg_time_ms",
-    "median_time_ms",
-    "p99_time_ms",
-    "max_time_ms",
-    "avg_objective",
-    "avg_cost",
-    "avg_trials",
-    "solver",
-    "paper_success",
-    "paper_avg_time",
-    "paper_max_time",
-    "paper_avg_objective",
-    "paper_avg_trials",
-]
-
-
-def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
-    """One row per (method, data size). Times, objective and trials are over verified successes."""
-    rows = []
-    order = available_policies()
-    keys = sorted(
-        {(r["method"], r["data_size"]) for r in records},
-        key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[0], k[1]),
-    )
-    for method, size in keys:
-        recs = [r for r in records if r["method"] == method and r["data_size"] == size]
-        ok = [r for r in recs if r["verified_success"]]
-        # The paper's Table I is for N = 3 only.
-        table = policy_spec(method).paper if method in order and n_books == 3 else {}
-        paper = table.get(size, ("",) * 5)
-        rows.append(
-            {
-                "method": method,
-                "data_size": size,
-                "n": len(recs),
-                "verified_success": f"{len(ok) / len(recs):.2%}",
-                "solver_success": f"{np.mean([r['solver_success'] for r in recs]):.2%}",
-                # the paper's rule; records written before this column have the returned candidate's claim
-                "any_candidate_claimed": (
-                    f"{np.mean([r.get('any_candidate_claimed', r['solver_success']) for r in recs]):.2%}"
-                ),
-                "fallback_used": f"{np.mean([r.get('fallback_used', False) for r in recs]):.2%}",
-                "avg_time_ms": f"{np.mean([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
-                "median_time_ms": f"{np.median([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
-                "p99_time_ms": f"{np.percentile([r['solve_time_s'] for r in ok], 99) * 1e3:.1f}"
-                if ok
-                else "/",
-                "max_time_ms": f"{np.max([r['solve_time_s'] for r in ok]) * 1e3:.1f}" if ok else "/",
-                "avg_objective": f"{np.mean([r['objective'] for r in ok]):.0f}" if ok else "/",
-                "avg_cost": f"{np.mean([r['cost'] for r in ok]):.0f}" if ok else "/",
-                "avg_trials": f"{np.mean([r['trials'] for r in ok]):.2f}" if ok else "/",
-                "solver": recs[0]["solver"],
-                "paper_success": paper[0],
-                "paper_avg_time": paper[1],
-                "paper_max_time": paper[2],
-                "paper_avg_objective": paper[3],
-                "paper_avg_trials": paper[4],
-            }
-        )
-    return rows
-
-
-def write_summary(rows: list[dict], args: Args) -> str:
-    """summary.csv and summary.md; returns the markdown table."""
-    with open(args.out / "summary.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, SUMMARY_COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
-    head = (
-        "| method | data | n | verified success | solver-claimed (returned) | solver-claimed (any candidate, "
-        "the paper's rule) | fallback used | avg time | median time | p99 time | max time "
-        "| avg obj | avg cost px² | avg trials | solver "
-        "| paper: success | avg time | max time | avg obj | trials |"
-    )
-    lines = [head, "|" + "---|" * len(SUMMARY_COLUMNS)]
-    for r in rows:
-        lines.append("| " + " | ".join(str(r[c]) for c in SUMMARY_COLUMNS) + " |")
-    table = "\n".join(lines)
+def summary_header() -> str:
+    """The lines above summary.md's table: when, where, which commit, which command."""
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
         ).stdout.strip()
     except OSError:
         commit = ""
-    header = (
+    return (
         f"# Evaluation summary\n\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
         f"{platform.machine()}, {os.cpu_count()} cores, commit {commit or 'unknown'}\n\n"
         f"Command: `python {' '.join(sys.argv)}`\n\n"
-        "Times in ms (online wall clock); time, objective (px², constant dropped) and trials "
-        "are averaged over verified successes; success is judged by `verify`.\n\n"
     )
-    (args.out / "summary.md").write_text(header + table + "\n")
-    return table
-
-
-def write_plots(records: list[dict], args: Args) -> None:
-    """Success against data size, solve-time distributions, and a few solved shelves."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from bookshelf_env.render import render_scene
-
-    order = available_policies()
-    methods = [m for m in order if any(r["method"] == m for r in records)]
-    data_driven = {m: policy_spec(m).needs_data for m in methods}
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for m in methods:
-        sizes = sorted({r["data_size"] for r in records if r["method"] == m})
-        rates = [
-            np.mean([r["verified_success"] for r in records if r["method"] == m and r["data_size"] == s])
-            for s in sizes
-        ]
-        if data_driven[m]:
-            ax.plot(sizes, rates, marker="o", label=m)
-        else:
-            ax.axhline(
-                rates[0], linestyle="--", linewidth=1, label=f"{m} (no data)", color=f"C{methods.index(m)}"
-            )
-    if any(data_driven[m] for m in methods):
-        ax.set_xscale("log")
-    ax.set(
-        xlabel="training instances (solved)",
-        ylabel="verified success rate",
-        ylim=(-0.02, 1.02),
-        title="Success against data size",
-    )
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(args.out / "success_vs_data.png", dpi=120)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    groups = [
-        (
-            f"{m}\n{s}" if data_driven[m] else m,
-            [r["solve_time_s"] * 1e3 for r in records if r["method"] == m and r["data_size"] == s],
-        )
-        for m in methods
-        for s in sorted({r["data_size"] for r in records if r["method"] == m})
-    ]
-    ax.boxplot([g[1] for g in groups], tick_labels=[g[0] for g in groups])
-    ax.set(ylabel="solve time [ms] (log)", yscale="log", title="Solve-time distributions (all attempts)")
-    ax.tick_params(axis="x", labelsize=7)
-    fig.tight_layout()
-    fig.savefig(args.out / "solve_times.png", dpi=120)
-    plt.close(fig)
-
-    for m in methods:
-        solved = [r for r in records if r["method"] == m and r["verified_success"]][: args.pictures]
-        if not solved:
-            continue
-        fig, axes = plt.subplots(1, len(solved), figsize=(3.2 * len(solved), 2.6), squeeze=False)
-        for ax, r in zip(axes[0], solved, strict=True):
-            inst = Instance.from_dict(r["instance"])
-            ax.imshow(render_scene(inst, np.array(r["placement"]), verify(inst, np.array(r["placement"]))))
-            ax.set_title(f"seed {r['seed']}: cost {r['cost']:.0f} px²", fontsize=8)
-            ax.axis("off")
-        fig.suptitle(f"{m}: solved shelves (stored blue, inserted orange)", fontsize=9)
-        fig.tight_layout()
-        fig.savefig(args.out / f"shelves_{m}.png", dpi=110)
-        plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -589,11 +494,11 @@ def _main(args: Args) -> None:
             raise InputError(f"no records in {args.out / 'results.jsonl'} to summarise")
     else:
         records = run(args)
-    rows = summarise(records, args.n_books)
-    table = write_summary(rows, args)
-    write_plots(records, args)
+    rows = report.summarise(records, args.n_books)
+    table = report.write_summary(rows, args.out, summary_header())
+    report.write_plots(records, args.out, args.n_books, args.pictures)
     print(table)
-    print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and PNG plots")
+    print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and the figures (PNG and PDF)")
 
 
 if __name__ == "__main__":

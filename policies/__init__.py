@@ -10,7 +10,9 @@
 ``register_policy``, factories by import path so they reach worker processes);
 :mod:`policies.pipelines` the built-in pipelines; :mod:`policies.solver_policy` the
 :class:`SolverPolicy` that tries a proposer's candidates in order; :mod:`policies.paper` the
-paper's Table I figures; :mod:`policies.cli` the dataclass → argparse mapping of the scripts.
+paper's Table I figures; :mod:`policies.report` the tables and figures of ``evaluate.py`` (Wilson
+intervals, the paper's points, PNG and PDF); :mod:`policies.cli` the dataclass → argparse mapping
+of the scripts.
 """
 
 from policies.registry import (
@@ -18,6 +20,7 @@ from policies.registry import (
     available_policies,
     describe_policies,
     fitted_learner,
+    learner_artifact,
     make_learner,
     make_policy,
     policy_spec,
@@ -31,6 +34,7 @@ __all__ = [
     "available_policies",
     "describe_policies",
     "fitted_learner",
+    "learner_artifact",
     "make_learner",
     "make_policy",
     "policy_spec",

@@ -256,3 +256,41 @@ def takes_option(name: str, option: str) -> bool:
     """Whether the factory of policy ``name`` takes the keyword ``option`` (e.g. ``"mpcc_strategy"``)."""
     params = inspect.signature(resolve(policy_spec(name).factory)).parameters
     return option in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+
+# settings that decide what a learner's candidates are (not how well it was trained): an artifact
+# whose value differs from the method's own learner would hand the method candidates it cannot use
+_CANDIDATE_SETTINGS = ("target", "duals", "strategy")
+
+
+def learner_artifact(name: str, path: str | Path, n_books: int) -> Any:
+    """The learner saved at ``path`` (``train.py fit``, ``learner.save``), checked to fit policy ``name``.
+
+    Settings that only change the training (hidden units, seed, epochs) may differ from the
+    method's own learner; the learner kind, N and what a candidate is (``target``, ``duals``,
+    ``strategy``) must match.
+
+    Raises:
+        FileNotFoundError: no artifact in ``path``.
+        learners.base.ArtifactError: another learner kind or N, what a candidate is differs, or the
+            artifact is old, damaged or malformed; the message names the artifact and the method.
+    """
+    from dataclasses import asdict, is_dataclass
+
+    from learners.base import ArtifactError
+
+    fresh = make_learner(name)
+    try:
+        learner = type(fresh).load(Path(path), n_books=n_books)
+    except ArtifactError as e:
+        raise type(e)(f"policy {name!r} cannot use the learner artifact {path}: {e}") from e
+    mine = asdict(fresh.config) if is_dataclass(getattr(fresh, "config", None)) else {}
+    theirs = asdict(learner.config) if is_dataclass(getattr(learner, "config", None)) else {}
+    bad = {k: (theirs[k], mine[k]) for k in _CANDIDATE_SETTINGS if k in mine and theirs.get(k) != mine[k]}
+    if bad:
+        said = ", ".join(f"{k}={got!r} where {name!r} needs {k}={want!r}" for k, (got, want) in bad.items())
+        raise ArtifactError(
+            f"the learner artifact {path} does not fit policy {name!r}: it has {said} "
+            f"(refit it with train.py fit for that setting, or choose the method it was fitted for)"
+        )
+    return learner

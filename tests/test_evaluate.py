@@ -110,3 +110,68 @@ def test_a_rerun_with_another_n_or_setting_computes_new_records(tmp_path):
     assert len(alias) == 4 and len({r["identity"] for r in alias}) == 2
     evaluate.main([*base, "--overwrite"])
     assert len(_records(out / "results.jsonl")) == 2
+
+
+def _fit_knn(tmp_path, target="x"):
+    """A KNN artifact as train.py fit writes it, on a 4-row N = 3 dataset; returns its folder."""
+    import train
+    from learners.dataset import GenerationConfig, generate
+
+    data = tmp_path / "data"
+    if not (data / "meta.json").exists():
+        generate(GenerationConfig(n=4, shard_size=2, jobs=1, progress=False), data)
+    out = tmp_path / f"knn_{target}"
+    argv = ["fit", "--learner", "knn", "--target", target, "--data", str(data), "--out", str(out)]
+    assert train.main(argv) == 0
+    return out
+
+
+def test_a_trained_learner_is_evaluated_from_its_artifact_without_refitting(tmp_path):
+    import pytest
+
+    from learners.knn import KNNProposer
+
+    artifact = _fit_knn(tmp_path)
+    size = KNNProposer.load(artifact).data_size
+    out = tmp_path / "eval"
+    argv = ["--methods", "knn_mpcc", "--learner-path", str(artifact), "--n-test", "2", "--out", str(out),
+            "--data-dir", str(tmp_path / "no_data_here"), "--pictures", "0"]  # fmt: skip
+    evaluate.main(argv)
+    assert not (tmp_path / "no_data_here").exists()  # nothing labelled, nothing fitted or cached
+    records = _records(out / "results.jsonl")
+    assert len(records) == 2
+    assert {(r["method"], r["data_size"], r["learner_path"]) for r in records} == {
+        ("knn_mpcc", size, str(artifact))
+    }
+    for rec in records:
+        if rec["placement"] is not None:
+            inst = Instance.from_dict(rec["instance"])
+            assert rec["verified_success"] == verify(inst, np.array(rec["placement"])).success
+    evaluate.main(argv)  # resumed: the artifact is part of the records' identity
+    assert _records(out / "results.jsonl") == records
+    with pytest.raises(ValueError, match="data-driven methods only"):
+        evaluate.parse_args(["--methods", "constructive", "--learner-path", str(artifact)])
+
+
+def test_an_artifact_of_another_n_or_learner_kind_is_refused_naming_both(tmp_path, capsys):
+    import pytest
+
+    artifact = _fit_knn(tmp_path)
+    binaries = _fit_knn(tmp_path, "binaries")
+    base = ["--n-test", "1", "--out", str(tmp_path / "eval"), "--pictures", "0"]
+    cases = [
+        (["--methods", "knn_mpcc", "--learner-path", str(artifact), "--n-books", "2"],
+         "fitted for N = 3 stored books, not N = 2"),
+        (["--methods", "coco_miqp", "--learner-path", str(artifact)], "holds a 'knn' learner, not 'coco'"),
+        (["--methods", "knn_mpcc", "--learner-path", str(binaries)],
+         "target='binaries' where 'knn_mpcc' needs target='x'"),
+        (["--methods", "knn_mpcc", "--learner-path", str(tmp_path / "nothing")], "no learner artifact"),
+    ]  # fmt: skip
+    for argv, message in cases:
+        with pytest.raises(SystemExit) as stop:
+            evaluate.main([*base, *argv])
+        assert stop.value.code == 2
+        err = capsys.readouterr().err
+        assert message in err and "--learner-path" in err, err
+    results = tmp_path / "eval" / "results.jsonl"
+    assert not results.exists() or not _records(results)  # refused before anything was solved
