@@ -5,6 +5,19 @@ after the step, the same vector), one action (the placement, scaled to [-1, 1] a
 it), one reward, ``terminations=[True]`` and the reset seed. Success is in the reward: a placement
 the verifier accepts earns ``-disturbance ≥ -1``, a failed one ``FAILURE_REWARD = -2``.
 
+The verdict is in ``infos`` (two entries per key, as the observations: the reset's, then the
+step's; the reset entry is False, NaN, "" or 0):
+
+* ``success`` (bool): the verifier accepted the placement;
+* ``cost`` (float, px²): the stored books' squared displacement, the verdict's ``cost`` (NaN for a
+  non-finite action, which is not judged);
+* ``violations`` (bytes, UTF-8): the verdict's violations, e.g. ``b"overlap[0, 3]=2.1;
+  not_on_floor[3]=5"``, empty on success;
+* ``violation_amount`` (a dict of float per kind in :data:`VIOLATION_KINDS`): each kind's
+  summed amount (px, rad, cos θ or falls, as ``bookshelf_env.Violation``), 0 where absent.
+
+:func:`episode_verdicts` reads them back as plain Python values.
+
 Two sources:
 
 * :func:`export_dataset`: the stored labels of a ``train.py generate`` directory, replayed in the
@@ -30,6 +43,66 @@ from typing import Any
 import numpy as np
 
 Actor = Callable[[np.ndarray, Any], np.ndarray]  # (Θ as observed, Instance) -> action
+
+# the kinds a bookshelf_env.Violation can have (its docstring), one infos["violation_amount"] entry each
+VIOLATION_KINDS = (
+    "overlap",
+    "outside_shelf",
+    "not_on_floor",
+    "upside_down",
+    "moved_by_physics",
+    "turned_by_physics",
+    "fell_off_floor",
+)
+
+
+def step_infos(info: dict[str, Any]) -> dict[str, Any]:
+    """An episode's ``infos`` from the env's step ``info``: the reset entry, then the verdict's."""
+    verdict = info.get("verdict")
+    amounts = dict.fromkeys(VIOLATION_KINDS, 0.0)
+    text = ""
+    if verdict is not None:
+        for v in verdict.violations:
+            if v.kind not in amounts:
+                raise ValueError(
+                    f"unknown violation kind {v.kind!r}; VIOLATION_KINDS lists {VIOLATION_KINDS}"
+                )
+            amounts[v.kind] += float(v.amount)
+        text = "; ".join(str(v) for v in verdict.violations)
+    elif "invalid_action" in info:
+        text = f"invalid_action: {info['invalid_action']}"
+    return {
+        "success": np.array([False, bool(info.get("success", False))]),
+        "cost": np.array([np.nan, np.nan if verdict is None else float(verdict.cost)]),
+        "violations": ["", text],  # a list of str: Minari stores it as UTF-8 strings
+        "violation_amount": {k: np.array([0.0, a]) for k, a in amounts.items()},
+    }
+
+
+def episode_verdicts(dataset: Any) -> list[dict[str, Any]]:
+    """Per episode of a ``MinariDataset``, the step's verdict from its ``infos``:
+    ``{"success": bool, "cost": float, "violations": str, "violation_amount": {kind: float}}``.
+
+    Raises:
+        ValueError: an episode has no verdict in its infos (exported before infos carried one).
+    """
+    out = []
+    for ep in dataset.iterate_episodes():
+        infos = ep.infos or {}
+        if "success" not in infos:
+            raise ValueError(
+                f"episode {ep.id} has no verdict in its infos (keys {sorted(infos)}): export it again"
+            )
+        text = infos["violations"][-1]
+        out.append(
+            {
+                "success": bool(infos["success"][-1]),
+                "cost": float(infos["cost"][-1]),
+                "violations": text.decode() if isinstance(text, bytes) else str(text),
+                "violation_amount": {k: float(v[-1]) for k, v in infos["violation_amount"].items()},
+            }
+        )
+    return out
 
 
 def _minari():
@@ -136,7 +209,7 @@ def export_rollouts(
             for i, seed in enumerate(bar):
                 obs, info = env.reset(seed=seed)
                 action = np.asarray(act(obs, info["instance"]), dtype=np.float32)
-                last, reward, terminated, truncated, _ = env.step(action)
+                last, reward, terminated, truncated, info = env.step(action)
                 buffers.append(
                     EpisodeBuffer(  # built directly: DataCollector's step recorder needs JAX
                         id=i,
@@ -146,7 +219,7 @@ def export_rollouts(
                         rewards=np.array([reward]),
                         terminations=np.array([terminated]),
                         truncations=np.array([truncated]),
-                        infos={},
+                        infos=step_infos(info),
                     )
                 )
             if exists:  # only now, so a rollout that fails midway leaves the old dataset in place

@@ -6,8 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from bookshelf_env import Shelf
-from bookshelf_env.env import FAILURE_REWARD, placement_to_action
+from bookshelf_env import Shelf, verify
+from bookshelf_env.env import FAILURE_REWARD, action_to_placement, placement_to_action
 from learners.dataset import GenerationConfig, generate, load
 from solvers.constructive import constructive_placement
 
@@ -15,7 +15,9 @@ minari = pytest.importorskip("minari")
 h5py = pytest.importorskip("h5py")
 
 from learners.minari_export import (  # noqa: E402
+    VIOLATION_KINDS,
     episode_seeds,
+    episode_verdicts,
     export_dataset,
     export_rollouts,
     load_dataset,
@@ -57,9 +59,47 @@ def test_stored_labels_replay_with_the_verdicts_they_were_stored_with(tmp_path, 
     assert ds.total_episodes == int(has_placement.sum()) >= 1
     keep = np.flatnonzero(has_placement)
     assert episode_seeds(ds).tolist() == rows["seed"][keep].tolist()
-    for i, ep in zip(keep, ds.iterate_episodes(), strict=True):
+    verdicts = episode_verdicts(ds)
+    for i, ep, verdict in zip(keep, ds.iterate_episodes(), verdicts, strict=True):
         np.testing.assert_allclose(ep.observations[0], rows["theta"][i], atol=1e-4)  # float32 obs
         assert (ep.rewards[0] > FAILURE_REWARD) == bool(rows["success"][i])
+        # the infos carry the verdict the dataset stored: success, cost and the violation kinds
+        assert verdict["success"] == bool(rows["success"][i])
+        kinds = {k for k, a in verdict["violation_amount"].items() if a != 0}
+        stored = {k for k in str(rows["violations"][i]).split(",") if k}
+        assert kinds == stored, (kinds, stored)
+        assert verdict["cost"] >= 0
+
+
+def _lifted_actor(obs, instance):
+    """The constructive placement with the book in hand 11 px up on odd seeds' shelves: fails there."""
+    action = constructive_actor(obs, instance)
+    if int(round(float(obs[-1]))) % 2:
+        action[-2] += 0.2  # y of the book in hand, 0.2 × 110 / 2 = 11 px
+    return action
+
+
+def test_infos_carry_cost_success_and_violations_equal_to_verify(tmp_path):
+    seeds = list(range(20, 28))
+    export_rollouts("test/lifted-v0", _lifted_actor, seeds, data_path=tmp_path, progress=False)
+    ds = load_dataset("test/lifted-v0", data_path=tmp_path)
+    env = gym.make("BookPlace-v0")
+    outcomes = set()
+    for seed, ep, got in zip(seeds, ds.iterate_episodes(), episode_verdicts(ds), strict=True):
+        assert set(ep.infos) == {"success", "cost", "violations", "violation_amount"}
+        assert len(ep.infos["success"]) == len(ep.observations) == 2  # the reset's entry, the step's
+        obs, info = env.reset(seed=seed)
+        inst = info["instance"]
+        want = verify(inst, action_to_placement(ep.actions[0], inst.shelf, inst.n_books))
+        assert got["success"] == want.success == (ep.rewards[0] > FAILURE_REWARD)
+        assert got["cost"] == pytest.approx(want.cost, rel=1e-9, abs=1e-9)
+        assert got["violations"] == "; ".join(str(v) for v in want.violations)
+        assert set(got["violation_amount"]) == set(VIOLATION_KINDS)
+        for kind in VIOLATION_KINDS:
+            amount = sum(v.amount for v in want.violations if v.kind == kind)
+            assert got["violation_amount"][kind] == pytest.approx(amount, abs=1e-9)
+        outcomes.add(want.success)
+    assert outcomes == {True, False}  # both kinds of episode were checked
 
 
 def test_an_existing_id_is_refused_unless_overwritten(tmp_path):
