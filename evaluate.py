@@ -2,16 +2,20 @@
 
     python evaluate.py --quick --out runs/quick          # a few minutes on 2 cores
     python evaluate.py --out runs/full                   # 400 test instances, every method
+    python evaluate.py --methods knn_mpcc --learner-path runs/learners/knn_n3   # a trained artifact
 
 Writes into --out: results.jsonl (one record per method, data size and instance; a rerun resumes
-where it stopped), summary.md and summary.csv (success as judged by ``verify`` beside the solver's
-own claim, times, objective, trials, and the paper's numbers), and PNG plots. Success is never a
-solver's status: every record's ``verified_success`` comes from ``bookshelf_env.verify``.
+where it stopped), summary.md and summary.csv (success as judged by ``verify`` with its Wilson 95 %
+interval, beside the solver's own claim, times in ms, objective, trials, and the paper's numbers),
+and figures as PNG and PDF (success against data size with the paper's points, solve times, solved
+and failed shelves: :mod:`policies.report`). Success is never a solver's status: every record's
+``verified_success`` comes from ``bookshelf_env.verify``.
 
 A thin command line over the library: the methods are the policies of :mod:`policies`
 (``policies.available_policies()``; add one with ``policies.register_policy``, by import path for
-``--jobs 2``), training data comes from :func:`learners.dataset.solved_training_set`; this script
-parses arguments, keeps the files and writes the tables and plots.
+``--jobs 2``), training data comes from :func:`learners.dataset.solved_training_set` (or a
+fitted learner from ``--learner-path``), the tables and figures from :mod:`policies.report`; this
+script parses arguments and keeps the files.
 """
 
 from __future__ import annotations
