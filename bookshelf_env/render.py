@@ -91,20 +91,20 @@ def render_scene(
         poses = np.asarray(placement, dtype=float)
     verts = vertices(instance.sizes, poses)
     violations = list(verdict.violations) if verdict is not None else []
-    outline: dict[int, tuple[int, int, int]] = {}
+    rings: dict[int, list[str]] = {}  # per book, the outlined kinds it breaks, in _OUTLINED order
     for kind in _OUTLINED:
         for v in violations:
-            if v.kind == kind:
-                outline.update({i: VIOLATION_COLOURS[kind] for i in v.books})
+            for i in v.books if v.kind == kind else ():
+                if kind not in rings.setdefault(i, []):
+                    rings[i].append(kind)
     thick, thin = max(1, int(scale * 1.2)), max(1, int(scale * 0.4))
     for i in range(n + 1):
         colour = _IN_HAND if i == n else _STORED
-        draw.polygon(
-            to_image(verts[i]),
-            fill=colour,
-            outline=outline.get(i, _OUTLINE),
-            width=thick if i in outline else thin,
-        )
+        draw.polygon(to_image(verts[i]), fill=colour, outline=_OUTLINE, width=thin)
+        centre = verts[i].mean(axis=0)
+        for k, kind in enumerate(rings.get(i, [])):  # a second or third kind: a ring inside the first
+            ring = to_image(centre + (verts[i] - centre) * (1 - 0.18 * k))
+            draw.line([*ring, ring[0]], fill=VIOLATION_COLOURS[kind], width=thick, joint="curve")
     for v in violations:
         i = v.books[0]
         if v.kind == "upside_down":  # a cross over the book

@@ -337,7 +337,7 @@ def plot_success(records: list[dict], out: Path, n_books: int = 3) -> list[Path]
     )
     fig.legend(handles=handles, loc="lower center", ncol=min(4, len(handles)), fontsize=7.5, frameon=False)
     rows = math.ceil(len(handles) / 4)
-    fig.tight_layout(rect=(0, 0.045 * rows + 0.03, 1, 1))
+    fig.tight_layout(rect=(0, 0.04 * rows + 0.01, 1, 1))
     paths = _save(fig, out, "success_vs_data")
     plt.close(fig)
     return paths
@@ -353,9 +353,9 @@ def plot_times(records: list[dict], out: Path, n_books: int = 3) -> list[Path]:
     methods = list(dict.fromkeys(m for m, _, _ in groups))
     styles = {m: _style(i) for i, m in enumerate(methods)}
     paper = {(p.method, p.data_size): p.avg_time_ms for p in paper_points(methods, n_books)}
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(groups) + 1.5), 4.4))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.42 * len(groups) + 1.5), 4.8))
     data = [[max(r["solve_time_s"] * 1e3, 1e-3) for r in recs] for _, _, recs in groups]
-    labels = [f"{m}\n{s}" if _needs_data(m) else m for m, s, _ in groups]
+    labels = [f"{m} ({s})" if _needs_data(m) else m for m, s, _ in groups]
     box = ax.boxplot(data, tick_labels=labels, patch_artist=True, widths=0.6, showfliers=True)
     for patch, median, (m, _, _) in zip(box["boxes"], box["medians"], groups, strict=True):
         patch.set(facecolor=styles[m]["color"], alpha=0.35)
@@ -369,7 +369,10 @@ def plot_times(records: list[dict], out: Path, n_books: int = 3) -> list[Path]:
             starred = True
     ax.set(ylabel="solve time [ms] (log scale)", yscale="log")
     ax.set_title(f"Solve-time distributions, N = {n_books} (every attempt; wall clock)", fontsize=10)
-    ax.tick_params(axis="x", labelsize=7)
+    ax.tick_params(axis="x", labelsize=7, labelrotation=40)
+    for label in ax.get_xticklabels():
+        label.set_horizontalalignment("right")
+    ax.set_xlabel("method (training instances)", fontsize=8)
     ax.grid(alpha=0.3, axis="y")
     if starred:
         ax.legend(
@@ -455,7 +458,12 @@ def _plot_failures(method: str, failed: list[dict], out: Path) -> list[Path]:
         for ax in (before, after):
             ax.set_xticks([])
             ax.set_yticks([])
-    fig.suptitle(f"{method}: failed placements and the verifier's violations", fontsize=9)
+    fig.suptitle(
+        f"{method}: failed placements and the verifier's violations (listed under each; outlines: "
+        "the books concerned;\nthin rings: where the stability test moved them, run here even where "
+        "the geometry already failed)",
+        fontsize=8,
+    )
     handles = [
         Patch(facecolor="white", edgecolor=np.array(VIOLATION_COLOURS[k]) / 255, linewidth=2, label=k)
         for k in VIOLATION_COLOURS
