@@ -242,7 +242,9 @@ def record(method: str, size: int, seed: int, inst: Instance, result: SolveResul
 
 
 CHUNK = 5  # instances per unit of work: the granularity of progress and of resuming
-_POLICIES: dict[tuple[str, int], Any] = {}  # per process: each (method, size) is built once
+# per process: each (method, size, run identity) is built once; the identity keeps a policy of
+# another N, training set, strategy, artifact or factory from being reused by a later main() call
+_POLICIES: dict[tuple[str, int, str], Any] = {}
 
 
 def training_data(args: Args, size: int):
@@ -289,9 +291,9 @@ def trained_learner(args: Args, method: str):
 
 def policy_for(args: Args, method: str, size: int):
     """The method's policy for ``size``, built once per process; slow learners are cached on disk."""
-    key = (method, size)
+    spec = policy_spec(method)
+    key = (method, size, run_identity(args, spec))
     if key not in _POLICIES:
-        spec = policy_spec(method)
         learner = None
         if spec.needs_data and args.learner_path is not None:
             learner = trained_learner(args, method)

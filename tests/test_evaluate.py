@@ -108,6 +108,8 @@ def test_a_rerun_with_another_n_or_setting_computes_new_records(tmp_path):
     evaluate.main([*base, "--methods", "constructive_alias"])  # another factory under the same id
     alias = [r for r in _records(out / "results.jsonl") if r["method"] == "constructive_alias"]
     assert len(alias) == 4 and len({r["identity"] for r in alias}) == 2
+    # and the second factory really ran: its policy was not reused from the first main() call
+    assert sorted(r["mpcc_strategy"] is None for r in alias) == [False, False, True, True]
     evaluate.main([*base, "--overwrite"])
     assert len(_records(out / "results.jsonl")) == 2
 
