@@ -58,7 +58,8 @@ class FitArgs:
     learner: str = field(default="knn", metadata={"help": "knn, coco or bc"})
     data: str = field(default="runs/data/n3_mpcc", metadata={"help": "a dataset made by train.py generate"})
     out: str = field(
-        default="runs/learners/knn_n3", metadata={"help": "artifact directory (meta.json, arrays.npz)"}
+        default="runs/learners/knn_n3",
+        metadata={"help": "artifact folder (meta.json, arrays.npz); evaluate.py --learner-path reads it"},
     )
     size: int | None = field(default=None, metadata={"help": "use the first SIZE solved rows (None: all)"})
     target: str = field(
