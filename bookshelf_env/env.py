@@ -188,7 +188,8 @@ class BookPlaceEnv(gym.Env):
     ## Version History
     * v0: the paper's generator and settings, verify tolerances as in ``Tolerances()``; the
       sparse reward and absolute action are the defaults; the dense reward and the delta action
-      are named options that leave the default behaviour unchanged.
+      are named options that leave the default behaviour unchanged; ``render_mode="human"``
+      only shows what ``"rgb_array"`` draws.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
