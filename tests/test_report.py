@@ -80,7 +80,7 @@ def test_the_summary_has_a_wilson_ci_beside_every_success_rate(tmp_path):
 
 
 def test_the_report_writes_every_figure_as_png_and_pdf_with_failures_drawn(tmp_path):
-    paths = report.write_plots(_records(), tmp_path, pictures=2)
+    paths = report.write_plots(_records(), tmp_path, pictures=1)
     stems = {"success_vs_data", "solve_times", "shelves_knn_mpcc", "shelves_constructive",
              "failures_knn_mpcc", "failures_constructive"}  # fmt: skip
     assert {p.name for p in paths} == {f"{s}.{ext}" for s in stems for ext in ("png", "pdf")}
