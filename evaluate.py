@@ -391,6 +391,13 @@ def load_done(path: Path) -> dict[tuple, dict]:
 
 def run(args: Args) -> list[dict]:
     """Evaluate every (method, size) on the test set, appending to results.jsonl as it goes."""
+    methods = args.methods or tuple(available_policies())
+    if args.learner_path is not None:
+        for method in methods:
+            trained_learner(args, method)  # a mismatched artifact fails here, before any work
+        sizes: tuple[int, ...] = (artifact_meta(args)["data_size"],)
+    else:
+        sizes = args.sizes
     tests = test_set(args)  # a bad Θ file fails here, before anything is written
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "results.jsonl"
@@ -401,13 +408,6 @@ def run(args: Args) -> list[dict]:
     tmp = path.with_suffix(".tmp")
     tmp.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
     os.replace(tmp, path)
-    methods = args.methods or tuple(available_policies())
-    if args.learner_path is not None:
-        for method in methods:
-            trained_learner(args, method)  # a mismatched artifact fails here, before any solving
-        sizes: tuple[int, ...] = (artifact_meta(args)["data_size"],)
-    else:
-        sizes = args.sizes
     jobs = []
     identities = {}
     for method in methods:
