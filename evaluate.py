@@ -36,6 +36,7 @@ from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_in
 from policies import available_policies, fitted_learner, make_policy, policy_spec
 from policies.cli import add_dataclass_arguments, dataclass_values
 from policies.registry import PolicySpec, add_spec, learner_cache, takes_option
+from solvers.model import MODEL_PROFILES, ModelConfig
 from solvers.result import SolveResult
 
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
@@ -89,6 +90,14 @@ class Args:
             "carry it, and it is part of a record's identity: a rerun with another strategy computes anew"
         },
     )
+    model: str = field(
+        default="paper",
+        metadata={
+            "help": "the MIBLP's rows for every solver: paper (the paper's rows, Table I) or physical "
+            "(real lean contacts, friction, a centre-of-mass margin: solvers.model.ModelConfig.physical). "
+            "Recorded in every result and part of its identity"
+        },
+    )
     summary_only: bool = field(
         default=False, metadata={"help": "no solving: summarise what results.jsonl in --out holds"}
     )
@@ -117,6 +126,8 @@ class Args:
             )
         if any(s < 1 for s in self.sizes):
             raise ValueError(f"--sizes must be positive, got {self.sizes}")
+        if self.model not in MODEL_PROFILES:
+            raise ValueError(f"--model must be one of {MODEL_PROFILES}, got {self.model!r}")
         if self.mpcc_strategy:
             from policies.pipelines import check_strategy
 
@@ -249,7 +260,9 @@ def policy_for(args: Args, method: str, size: int):
         options = {}
         if args.mpcc_strategy and takes_option(method, "mpcc_strategy"):
             options["mpcc_strategy"] = args.mpcc_strategy
-        _POLICIES[key] = make_policy(method, n_books=args.n_books, learner=learner, **options)
+        _POLICIES[key] = make_policy(
+            method, n_books=args.n_books, learner=learner, model=args.model, **options
+        )
     return _POLICIES[key]
 
 
@@ -262,7 +275,7 @@ def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]], str]) -
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
         rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver)
-        out.append({**rec, "identity": identity})
+        out.append({**rec, "model": args.model, "identity": identity})
     return out
 
 
@@ -289,6 +302,7 @@ def run_identity(args: Args, spec: PolicySpec) -> str:
         "instances": str(args.theta_file) if args.theta_file is not None else "seeds",
         "training_data": str(args.data_dir / f"n{args.n_books}_mpcc") if spec.needs_data else None,
         "mpcc_strategy": args.mpcc_strategy if takes_option(spec.name, "mpcc_strategy") else None,
+        "model": asdict(ModelConfig.profile(args.model)),
     }
     blob = json.dumps(what, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from solvers.model import ModelConfig
+
 PaperRow = tuple[
     str, str, str, str, str
 ]  # the paper's (success, avg time, max time, avg objective, avg trials)
@@ -219,6 +221,7 @@ def make_policy(
     n_books: int = 3,
     data: Any = None,
     learner: Any = None,
+    model: str | ModelConfig = "paper",
     **options: Any,
 ) -> Any:
     """The policy registered as ``name`` for shelves of N = ``n_books`` stored books.
@@ -229,6 +232,9 @@ def make_policy(
         data: training data of a data-driven policy (``learners.dataset.Dataset``,
             ``learners.base.ArrayData``, or anything with ``theta`` and ``x``/``binaries``).
         learner: an already fitted learner instead of ``data`` (e.g. ``KNNProposer.load(path)``).
+        model: the MIBLP's rows every solver of the policy uses: a profile name of
+            ``solvers.model.MODEL_PROFILES`` (``"paper"``, the paper's rows; ``"physical"``, real
+            lean contacts, friction and a centre-of-mass margin) or a ``ModelConfig``.
         options: passed to the factory (e.g. ``k=5``).
 
     Raises:
@@ -249,7 +255,48 @@ def make_policy(
         inspect.signature(factory).bind(n_books=n_books, data=data, learner=learner, **options)
     except TypeError as e:
         raise ValueError(f"policy {name!r} does not take the options {sorted(options)}: {e}") from e
-    return factory(n_books=n_books, data=data, learner=learner, **options)
+    config = model if isinstance(model, ModelConfig) else ModelConfig.profile(model)
+    policy = factory(n_books=n_books, data=data, learner=learner, **options)
+    if config != ModelConfig():
+        use_model(policy, config)
+    return policy
+
+
+# the attributes through which the composites of policies.pipelines and SolverPolicy hold solvers
+_PARTS = ("solver", "first", "second", "miqp", "pinned", "mpcc")
+_PART_LISTS = ("leaves", "fallback", "then")
+
+
+def solver_leaves(policy: Any) -> list[Any]:
+    """Every object under ``policy`` that has a ``model_config`` (the solver leaves), each once."""
+    out: list[Any] = []
+    seen: set[int] = set()
+
+    def visit(obj: Any) -> None:
+        if obj is None or id(obj) in seen:
+            return
+        seen.add(id(obj))
+        if hasattr(obj, "model_config"):
+            out.append(obj)
+        for name in _PARTS:
+            visit(getattr(obj, name, None))
+        for name in _PART_LISTS:
+            for part in getattr(obj, name, None) or ():
+                visit(part)
+
+    visit(policy)
+    return out
+
+
+def use_model(policy: Any, config: ModelConfig) -> Any:
+    """Give every solver leaf of a freshly built ``policy`` the model constants ``config``.
+
+    Leaves build their structures on first use, keyed by N and the shelf, so this must come before
+    the policy's first solve.
+    """
+    for leaf in solver_leaves(policy):
+        leaf.model_config = config
+    return policy
 
 
 def takes_option(name: str, option: str) -> bool:

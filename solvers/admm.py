@@ -54,7 +54,8 @@ from solvers.model import FAMILIES, BookshelfModel, ModelConfig, Row, shelf_key,
 from solvers.result import SolveResult
 
 MIQP_FAMILIES = ("A", "B", "D", "G")  # whole families in the mixed-integer block
-MIQP_PARTS = ("H1", "I1", "J1", "K2", "K3", "L2", "L3")  # linear mode parts in the mixed-integer block
+# linear mode parts in the mixed-integer block
+MIQP_PARTS = ("H1", "I1", "J1", "K2", "K3", "K5", "L2", "L3", "L5")
 NLP_FAMILIES = ("A", "C", "E", "F", "H", "I", "J", "K", "L")  # B, D are bounds; G optional
 
 

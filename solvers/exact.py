@@ -184,14 +184,19 @@ class _Structure:
         self.labels = tuple(r.label for r in rows)
         jac = ca.jacobian(g, u)
         assert not ca.depends_on(jac, u), "with R, a and z fixed every row is affine in (p, v, b)"
-        self.row_z = np.full(len(rows), -1)  # the mode binary (index into z) relaxing each row
+        # the gate literals of each row (index into z, required value), padded: enforced where all hold
+        width = max((len(r.gate) for r in rows), default=0)
+        self.gate_z, self.gate_req = np.full((len(rows), width), -1), np.zeros((len(rows), width))
+        for r, row in enumerate(rows):
+            for k, (iz, req) in enumerate(row.gate):
+                self.gate_z[r, k], self.gate_req[r, k] = iz - lay.z_start, req
+        gated = np.any(self.gate_z >= 0, axis=1)
         for r, c in zip(*ca.jacobian(g, w[n_w - lay.n_binaries :]).sparsity().get_triplet(), strict=True):
-            assert self.row_z[r] < 0, f"row {rows[r].label}: more than one mode binary"
-            self.row_z[r] = c
+            assert c in self.gate_z[r], f"row {rows[r].label}: a mode binary outside its gate"
         has_u = np.zeros(len(rows), dtype=bool)
         has_u[jac.sparsity().get_triplet()[0]] = True
         eq = has_u & (self.lb == self.ub)
-        assert not np.any(eq & (self.row_z >= 0)), "mode rows are one-sided"
+        assert not np.any(eq & gated), "mode rows are one-sided"
         self.eq_rows, self.ineq_rows = np.nonzero(eq)[0], np.nonzero(has_u & ~eq)[0]
         self.const_rows = np.nonzero(~has_u)[0]
         # ---- coefficients: g = J(w, Θ) u + g0(w, Θ); f = ½ uᵀPu + q(Θ)ᵀu + const ----
@@ -275,7 +280,9 @@ class ExactResolver:
             modes.append(mode)
             z[st.mode_z[b][pick]] = 1.0
             on_neighbour = (mode == "KL" and b > 0) or (mode == "KR" and b < model.n_books - 1)
-            min_lean = float(np.arctan2(*instance.sizes[b])) if on_neighbour else 0.0
+            margin = model.config.lean_com_margin
+            leaning = mode in ("KL", "KR") and (on_neighbour or margin is not None)
+            min_lean = min_lean_angle(*instance.sizes[b], margin or 0.0) if leaning else 0.0
             thetas[b] = clip_angle(
                 float(raw[b]), *mode_angle_range(mode, model.config.angle_offset, min_lean)
             )
@@ -313,7 +320,7 @@ class ExactResolver:
             if not np.all(np.isfinite(normals[j])):
                 normals[j], sources[j] = (1.0, 0.0), "default"
         if self.settings.lean_normals != "none":
-            self._lean_normals(st, modes, thetas, own_verts, normals, sources)
+            self._lean_normals(st, modes, thetas, own_verts, normals, sources, instance.sizes[:, 1])
         return normals, sources
 
     def _lean_normals(
@@ -324,6 +331,7 @@ class ExactResolver:
         verts: np.ndarray,
         normals: np.ndarray,
         sources: list[str],
+        heights: np.ndarray,
     ) -> None:
         """Set a_j of each lean contact pair, in place, to a face normal R(θ) e_x (left member on ≤)."""
         lay, last = st.model.layout, st.model.n_books - 1
@@ -338,12 +346,17 @@ class ExactResolver:
                 continue
             j = lay.pair_of(left, right)
             own = np.array([np.cos(thetas[i]), np.sin(thetas[i])])
+            nb = np.array([np.cos(thetas[other]), np.sin(thetas[other])])
             normals[j], sources[j] = own, "lean_face"
-            if self.settings.lean_normals == "contact":
+            if st.model.config.lean_support == "contact":
+                # the physical rows fix which face carries the contact: the neighbour's when it
+                # stands and is at least as tall (model._standing_support), else the leaning book's
+                if modes[other] not in ("LL", "LR") and heights[other] >= heights[i]:
+                    normals[j], sources[j] = nb, "neighbour_face"
+            elif self.settings.lean_normals == "contact":
                 # K1 / L1 put the left book's v1 and the right book's v4 on the line: at x they lie on
                 # the leaning book's face, or on the neighbour's (x's corner rests on that face)
                 d = verts[left, 0] - verts[right, 3]
-                nb = np.array([np.cos(thetas[other]), np.sin(thetas[other])])
                 if np.all(np.isfinite(d)) and abs(nb @ d) < abs(own @ d) and abs(own @ d) > _CONTACT_TOL:
                     normals[j], sources[j] = nb, "neighbour_face"
 
@@ -377,7 +390,7 @@ class ExactResolver:
         x[lay.z_slice] = fixed["z"]
         a_eq, a_in, g0, q = (np.asarray(v, dtype=float).ravel() for v in st.coefficients(x[st.fixed], theta))
         # rows of modes that are off are dropped: kept in PIQP's pattern as 0 ≤ 1 (zero coefficients)
-        active = (st.row_z < 0) | (fixed["z"][np.maximum(st.row_z, 0)] > 0.5)
+        active = np.all((st.gate_z < 0) | (fixed["z"][np.maximum(st.gate_z, 0)] == st.gate_req), axis=1)
         on = active[st.ineq_rows]
         b_eq = st.lb[st.eq_rows] - g0[st.eq_rows]
         h_l = np.where(on, st.lb[st.ineq_rows] - g0[st.ineq_rows], -np.inf)
@@ -469,6 +482,16 @@ def clip_angle(theta: float, lo: float, hi: float) -> float:
         if abs(clipped - cand) < dist:
             best, dist = clipped, abs(clipped - cand)
     return best
+
+
+def min_lean_angle(width: float, height: float, margin: float = 0.0) -> float:
+    """The least tilt (rad) at which a W × H book's centre sits ``margin`` px past its floor pivot.
+
+    The lever is (H/2) sin φ − (W/2) cos φ = r sin(φ − α) with α = atan(W/H), r = the half diagonal,
+    so K2's x_i ≤ v3.x − margin (L2 mirrored) is φ ≥ α + asin(margin / r).
+    """
+    r = float(np.hypot(width, height)) / 2
+    return float(np.arctan2(width, height) + np.arcsin(min(margin / r, 1.0)))
 
 
 def mode_angle_range(mode: str, angle_offset: float, min_lean: float = 0.0) -> tuple[float, float]:

@@ -243,7 +243,7 @@ class MIQPSolver:
             m.addCons(xs[iv] == pyscipopt.quicksum(sv))
             m.addCons(w == pyscipopt.quicksum(sw))
         # ---- the model's rows A, C, E–L with monomials replaced ----
-        for fam, label, terms, rlb, rub in rows:
+        for fam, label, terms, rlb, rub, _ in rows:
             expr = 0.0
             for key, c in terms.items():
                 if len(key) == 0:
@@ -397,7 +397,7 @@ def solve_exact_miblp(
     theta = instance.theta
     m = _scip_model(settings)
     xs = _add_x(m, model)
-    for fam, label, terms, rlb, rub in poly_rows(
+    for fam, label, terms, rlb, rub, _ in poly_rows(
         model, theta, tuple(f for f in FAMILIES if f not in ("B", "D"))
     ):
         expr = 0.0

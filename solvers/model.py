@@ -38,6 +38,7 @@ FAMILIES = ("A", "B", "C", "D", "E", "F", "G", "H", "I", "J", "K", "L")
 # Body-frame vertex offsets v1..v4 as multiples of (W/2, H/2), formulation.md §1.
 CORNER_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
 INF = float("inf")
+MODEL_PROFILES = ("paper", "physical")  # ModelConfig.profile names (evaluate.py --model)
 
 
 def worst_violation(violations: dict[str, float]) -> float | None:
@@ -51,7 +52,10 @@ class Row(NamedTuple):
     ``label`` starts with the row's part of the family and a colon (``"K1:b1.nb.v1>="``): K1, K2,
     K3, L1, L2, L3, H1, I1, J1, or the family letter. ``bilinear`` marks rows with a product of two
     variables (C's unit circle, E, F, and K1 / L1 against a neighbour), the rows a McCormick or
-    ADMM reformulation must treat specially; every other row is linear in x for fixed Θ.
+    ADMM reformulation must treat specially; every other row is linear in x for fixed Θ. ``gate``
+    lists the mode literals under which a big-M row is enforced (``expr`` already carries their
+    slack, M per unmet literal), so a solver with the binaries fixed keeps exactly the rows whose
+    literals all hold.
     """
 
     family: str
@@ -60,6 +64,9 @@ class Row(NamedTuple):
     lb: float
     ub: float
     bilinear: bool = False
+    gate: tuple[
+        tuple[int, int], ...
+    ] = ()  # (index of a mode binary in x, required value): all met → enforced
 
     @property
     def part(self) -> str:
@@ -79,13 +86,79 @@ class ModelConfig:
     angle_offset: float = 0.05  # ε_θ on sin θ for upright (|r10| ≤ ε) and lying (|r10| ≥ 1 − ε)
     wall_thickness: float = 7.0  # px, t_w: the left-wall lean window is [L − δ, L + t_w + δ]
     right_wall: Literal["paper", "symmetric"] = "paper"  # [Rt − δ, Rt + δ] or [Rt − t_w − δ, Rt + δ]
+    # ---- the physical profile (issue 14; physics-agreement.md), off in the paper's rows ----
+    lean_support: Literal["paper", "contact"] = (
+        "paper"  # contact: the neighbour's corner (by its mode) on the face
+    )
+    lean_friction: float | None = None  # μ of the floor under a leaning book's pivot; None: no friction rows
+    lean_com_margin: float | None = (
+        None  # px the centre sits past the pivot, wall leans too; None: paper's K2
+    )
+    wall_lean: Literal["paper", "contact"] = "paper"  # contact: the top corner within δ of the wall's face
+    solver_margin: float = 0.0  # kept inside the verifier's lines: r00 ≥ it, floor contacts ≤ δ − it (px)
+    lean_chains: bool = True  # False: no book leans on a neighbour leaning the same way (K5 / L5)
+
+    @classmethod
+    def physical(cls, **overrides: Any) -> ModelConfig:
+        """The physical profile: leans need a real contact, friction and a centre of mass past the pivot.
+
+        - ``lean_support="contact"``: the separating line of a lean on a lying neighbour is the
+          leaning book's own face (its floor corner on the line too) and the neighbour's *top*
+          corner toward it (chosen by the neighbour's mode: v2 / v4 of a left neighbour lying
+          left / right, v1 / v3 of a right one) lies on that face below its top corner. The paper's
+          rows put the neighbour's v1 / v4 on the line whatever its mode, which for a lying
+          neighbour is a floor corner: a phantom support (10 of 17 claimed-but-rejected placements).
+        - ``lean_friction=0.06``: the floor holds the pivot, a (n_x + μ n_y) ≤ μ ℓ, in the
+          conservative form a (n_x + μ) ≤ μ (Q_y − pivot_y) (n_y ≤ 1, ℓ ≥ the contact's height), with
+          μ = 0.6 × pymunk's book–floor 0.1: leans whose statics need 0.7× the friction slide in
+          pymunk (rounded corners, the impact of settling; tests/test_physical_model.py).
+        - ``lean_com_margin=0.5``: the centre of mass 0.5 px past the pivot toward the lean, wall
+          leans included (the paper checks it for neighbour leans only, with no margin).
+        - ``wall_lean="contact"``: a wall lean's top corner within δ of the wall's face, not in a
+          window t_w = 7 px wide (the physics' walls are faces at ±W_s/2).
+        - ``solver_margin=1e-3``: solutions stay that far inside the verifier's lines, which solver
+          tolerances otherwise cross: r00 ≥ 1e-3 (IPOPT relaxes bounds by 1e-8, and a lying book at
+          cos θ = −1e-8 is "upside down" to ``verify``) and floor contacts at most δ − 1e-3 high.
+        - ``lean_chains=False``: no book leans on a neighbour that leans the same way. The friction
+          rows are one book's statics; a chain loads the lower book with the upper one's push, and
+          measured chains slid where each book alone would hold.
+        """
+        base = {"lean_support": "contact", "lean_friction": 0.06, "lean_com_margin": 0.5,
+                "wall_lean": "contact", "solver_margin": 1e-3, "lean_chains": False}  # fmt: skip
+        return cls(**{**base, **overrides})
+
+    @classmethod
+    def profile(cls, name: str, **overrides: Any) -> ModelConfig:
+        """``"paper"`` (the paper's rows, the default) or ``"physical"`` (:meth:`physical`)."""
+        if name == "paper":
+            return cls(**overrides)
+        if name == "physical":
+            return cls.physical(**overrides)
+        raise ValueError(f"unknown model profile {name!r}; expected one of {MODEL_PROFILES}")
+
+    @property
+    def profile_name(self) -> str:
+        """``"paper"`` or ``"physical"`` when the profile's fields are its presets, else ``"custom"``."""
+        fields = (
+            "lean_support",
+            "lean_friction",
+            "lean_com_margin",
+            "wall_lean",
+            "solver_margin",
+            "lean_chains",
+        )
+        for name in MODEL_PROFILES:
+            preset = ModelConfig.profile(name)
+            if all(getattr(self, f) == getattr(preset, f) for f in fields):
+                return name
+        return "custom"
 
     def __post_init__(self) -> None:
         for name in ("shelf_width", "shelf_height", "big_m"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"ModelConfig.{name} must be positive and finite, got {value!r}")
-        for name in ("bin_offset", "wall_thickness"):
+        for name in ("bin_offset", "wall_thickness", "solver_margin"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"ModelConfig.{name} must be >= 0 and finite, got {value!r}")
@@ -98,6 +171,26 @@ class ModelConfig:
         if self.right_wall not in ("paper", "symmetric"):
             raise ValueError(
                 f"ModelConfig.right_wall must be 'paper' or 'symmetric', got {self.right_wall!r}"
+            )
+        for name in ("lean_support", "wall_lean"):
+            if getattr(self, name) not in ("paper", "contact"):
+                raise ValueError(
+                    f"ModelConfig.{name} must be 'paper' or 'contact', got {getattr(self, name)!r}"
+                )
+        if not isinstance(self.lean_chains, bool):
+            raise ValueError(f"ModelConfig.lean_chains must be True or False, got {self.lean_chains!r}")
+        if self.lean_friction is not None and not (
+            np.isfinite(self.lean_friction) and self.lean_friction > 0
+        ):
+            raise ValueError(
+                f"ModelConfig.lean_friction must be None or positive and finite, got {self.lean_friction!r}"
+            )
+        if self.lean_com_margin is not None and not (
+            np.isfinite(self.lean_com_margin) and self.lean_com_margin >= 0
+        ):
+            raise ValueError(
+                "ModelConfig.lean_com_margin must be None or >= 0 and finite (px), "
+                f"got {self.lean_com_margin!r}"
             )
 
     @property
@@ -192,7 +285,11 @@ def _book_name(book: int, in_hand: int) -> str:
 
 
 class _Theta:
-    """Named view of Θ (geometry.py layout: x, y, θ, H, W per stored book; then H_h, W_h)."""
+    """Named view of Θ (geometry.py layout: x, y, θ, H, W per stored book; then H_h, W_h).
+
+    Θ may carry :func:`theta_features` after its 5N + 2 entries (symbolic builders that cannot
+    evaluate a comparison, e.g. the pinned QP's polynomials, pass them as parameters of their own).
+    """
 
     def __init__(self, theta: Any, n_books: int) -> None:
         self.t, self.n = theta, n_books
@@ -208,6 +305,27 @@ class _Theta:
 
     def angle(self, i: int) -> Any:
         return self.t[5 * i + 2]
+
+    def at_least_as_tall(self, b: int, other: int) -> Any:
+        """1 when stored book ``b`` is at least as tall as its neighbour ``other`` (adjacent), else 0."""
+        k = min(b, other)
+        feature = 2 * k + (0 if b < other else 1)  # theta_features' order
+        size = self.t.numel() if hasattr(self.t, "numel") else len(self.t)
+        if size > 5 * self.n + 2:
+            return self.t[5 * self.n + 2 + feature]
+        hb, ho = self.height(b), self.height(other)
+        if isinstance(hb, int | float | np.floating | np.integer):
+            return float(hb >= ho)
+        import casadi  # symbolic Θ: a comparison of parameters, constant within a solve
+
+        return casadi.if_else(hb >= ho, 1.0, 0.0)
+
+
+def theta_features(theta: np.ndarray, n_books: int) -> np.ndarray:
+    """The comparisons the physical model's rows depend on, as 0/1: per adjacent stored pair
+    (k, k + 1), [H_k ≥ H_{k+1}] and [H_{k+1} ≥ H_k] (2 (N − 1) entries)."""
+    h = np.asarray(theta, dtype=float)[3 : 5 * n_books : 5]
+    return np.ravel([(h[k] >= h[k + 1], h[k + 1] >= h[k]) for k in range(n_books - 1)]).astype(float)
 
 
 def _cos(value: Any) -> Any:
@@ -249,6 +367,18 @@ class BookshelfModel:
     def theta_size(self) -> int:
         return 5 * self.n_books + 2
 
+    @property
+    def n_theta_features(self) -> int:
+        """How many :func:`theta_features` the rows read (0 for the paper's rows)."""
+        return 2 * (self.n_books - 1) if self.config.lean_support == "contact" else 0
+
+    def extended_theta(self, theta: np.ndarray) -> np.ndarray:
+        """Θ followed by the :func:`theta_features` the rows read (Θ itself for the paper's rows)."""
+        theta = np.asarray(theta, dtype=float)
+        if not self.n_theta_features:
+            return theta
+        return np.concatenate([theta, theta_features(theta, self.n_books)])
+
     # ---- constants ----
     @property
     def big_m_length(self) -> float:
@@ -281,7 +411,7 @@ class BookshelfModel:
                     lb[i], ub[i] = c.left, c.right
                 elif f.endswith("y"):
                     lb[i], ub[i] = 0.0, c.shelf_height
-            lb[lay.book(b, "r00")] = 0.0
+            lb[lay.book(b, "r00")] = c.solver_margin
         for j in range(lay.n_pairs):
             lb[lay.pair(j, "b")], ub[lay.pair(j, "b")] = -self.b_bound, self.b_bound
         lb[lay.z_slice] = 0.0
@@ -453,20 +583,37 @@ def _vertex(model: BookshelfModel, x: Any, b: int, k: int) -> tuple[Any, Any]:
     return x[lay.book(b, f"v{k}x")], x[lay.book(b, f"v{k}y")]
 
 
-def _off(model: BookshelfModel, x: Any, b: int, mode: str) -> Any:
-    """1 − z_{b,mode}: 0 when the mode is on, 1 when it is off."""
-    return 1 - x[model.layout.z(b, mode)]
+def _gate(model: BookshelfModel, *literals: tuple[int, str, int]) -> tuple[tuple[int, int], ...]:
+    """Row.gate of (book, mode, required value) literals."""
+    return tuple((model.layout.z(b, m), req) for b, m, req in literals)
+
+
+def _slack(x: Any, gate: tuple[tuple[int, int], ...], big: float) -> Any:
+    """M per unmet literal: 0 when every literal of the gate holds (1 − z for z = 1, z for z = 0)."""
+    total = 0.0
+    for k, req in gate:
+        total = total + ((1 - x[k]) if req else x[k])
+    return big * total
 
 
 def _relaxed(
-    family: str, label: str, expr: Any, lb: float, ub: float, slack: Any, bilinear: bool = False
+    family: str,
+    label: str,
+    expr: Any,
+    lb: float,
+    ub: float,
+    x: Any,
+    gate: tuple[tuple[int, int], ...],
+    big: float,
+    bilinear: bool = False,
 ) -> list[Row]:
-    """``lb ≤ expr ≤ ub`` when slack = 0, vacuous when slack = M: one row per finite side."""
+    """``lb ≤ expr ≤ ub`` when the gate's literals hold, vacuous otherwise: one row per finite side."""
+    slack = _slack(x, gate, big)
     rows = []
     if lb > -INF:
-        rows.append(Row(family, f"{label}>=", expr + slack, lb, INF, bilinear))
+        rows.append(Row(family, f"{label}>=", expr + slack, lb, INF, bilinear, gate))
     if ub < INF:
-        rows.append(Row(family, f"{label}<=", expr - slack, -INF, ub, bilinear))
+        rows.append(Row(family, f"{label}<=", expr - slack, -INF, ub, bilinear, gate))
     return rows
 
 
@@ -555,112 +702,228 @@ def rows_g(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
 
 def _floor_rest(model: BookshelfModel, x: Any, th: _Theta, family: str, mode: str, lying: bool) -> list[Row]:
     """Centre height at W/2 (lying) or H/2 (upright), ± δ, when the mode is on."""
-    b_all, rows, d = range(model.layout.n_bodies), [], model.config.bin_offset
-    for b in b_all:
+    rows, d, top = [], model.config.bin_offset, model.config.bin_offset - model.config.solver_margin
+    for b in range(model.layout.n_bodies):
         half = th.width(b) / 2 if lying else th.height(b) / 2
-        slack = model.big_m_length * _off(model, x, b, mode)
-        rows += _relaxed(family, f"{family}1:b{b}.y", x[model.layout.book(b, "y")] - half, -d, d, slack)
+        gate = _gate(model, (b, mode, 1))
+        y = x[model.layout.book(b, "y")]
+        rows += _relaxed(family, f"{family}1:b{b}.y", y - half, -d, top, x, gate, model.big_m_length)
+    return rows
+
+
+def _sine_rows(model: BookshelfModel, x: Any, family: str, mode: str, lb: float, ub: float) -> list[Row]:
+    """lb ≤ sin θ = r10 ≤ ub for every book in ``mode``."""
+    rows = []
+    for b in range(model.layout.n_bodies):
+        r10 = x[model.layout.book(b, "r10")]
+        rows += _relaxed(
+            family, f"{family}1:b{b}.r10", r10, lb, ub, x, _gate(model, (b, mode, 1)), model.big_m_sine
+        )
     return rows
 
 
 # ---- H: lying on its right side, sin θ ≤ −1 + ε_θ, centre at W/2 ----
 def rows_h(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
-    lay, eps, rows = model.layout, model.config.angle_offset, []
-    for b in range(lay.n_bodies):
-        slack = model.big_m_sine * _off(model, x, b, "LR")
-        rows += _relaxed("H", f"H1:b{b}.r10", x[lay.book(b, "r10")], -INF, -1 + eps, slack)
-    return rows + _floor_rest(model, x, th, "H", "LR", lying=True)
+    eps = model.config.angle_offset
+    return _sine_rows(model, x, "H", "LR", -INF, -1 + eps) + _floor_rest(model, x, th, "H", "LR", lying=True)
 
 
 # ---- I: upright, |sin θ| ≤ ε_θ, centre at H/2 ----
 def rows_i(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
-    lay, eps, rows = model.layout, model.config.angle_offset, []
-    for b in range(lay.n_bodies):
-        slack = model.big_m_sine * _off(model, x, b, "UP")
-        rows += _relaxed("I", f"I1:b{b}.r10", x[lay.book(b, "r10")], -eps, eps, slack)
-    return rows + _floor_rest(model, x, th, "I", "UP", lying=False)
+    eps = model.config.angle_offset
+    return _sine_rows(model, x, "I", "UP", -eps, eps) + _floor_rest(model, x, th, "I", "UP", lying=False)
 
 
 # ---- J: lying on its left side, sin θ ≥ 1 − ε_θ, centre at W/2 ----
 def rows_j(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
-    lay, eps, rows = model.layout, model.config.angle_offset, []
-    for b in range(lay.n_bodies):
-        slack = model.big_m_sine * _off(model, x, b, "LL")
-        rows += _relaxed("J", f"J1:b{b}.r10", x[lay.book(b, "r10")], 1 - eps, INF, slack)
-    return rows + _floor_rest(model, x, th, "J", "LL", lying=True)
+    eps = model.config.angle_offset
+    return _sine_rows(model, x, "J", "LL", 1 - eps, INF) + _floor_rest(model, x, th, "J", "LL", lying=True)
+
+
+class _Lean(NamedTuple):
+    """One side's lean geometry: K (left) or L (right), mirrored vertex labels (formulation.md §1)."""
+
+    family: str
+    mode: str  # the stored mode, KL / KR
+    pivot: int  # the floor corner it turns on: v3 (K) / v2 (L)
+    top: int  # the top corner on the lean side: v4 (K) / v1 (L)
+    far: int  # the corner opposite the pivot: v1 (K) / v4 (L); the centre is (pivot + far) / 2
+    nb_corner: dict[str, int]  # the neighbour's top corner toward the leaning book, per its mode
+    nb_face: int  # a standing neighbour's floor corner on the face toward the leaning book: v2 (K) / v3 (L)
+    paper_corner: int  # the neighbour's corner the paper's K1 / L1 put on the line: v1 (K) / v4 (L)
+
+
+# a left neighbour's top-right corner: v1 upright or leaning, v2 lying left, v4 lying right; a
+# right neighbour's top-left corner: v4, v1, v3 (rotate the body-frame signs of CORNER_SIGNS by ±π/2)
+_K = _Lean("K", "KL", 3, 4, 1, {"UP": 1, "KL": 1, "KR": 1, "LL": 2, "LR": 4}, 2, 1)
+_L = _Lean("L", "KR", 2, 1, 4, {"UP": 4, "KL": 4, "KR": 4, "LL": 1, "LR": 3}, 3, 4)
+_LYING = ("LL", "LR")
+_STANDING = ("UP", "KL", "KR")
+
+
+def _lean_rows(model: BookshelfModel, x: Any, th: _Theta, side: _Lean) -> list[Row]:
+    """Rows K (lean left) or L (lean right) of every stored book, paper's or physical (ModelConfig)."""
+    lay, c, rows = model.layout, model.config, []
+    d, big, f = c.bin_offset, model.big_m_length, side.family
+    left = f == "K"
+    wall_book = 0 if left else model.n_books - 1
+    for i in range(model.n_books):
+        on = (i, side.mode, 1)
+        gate = _gate(model, on)
+        xi = x[lay.book(i, "x")]
+        pivot, top, far = (_vertex(model, x, i, k) for k in (side.pivot, side.top, side.far))
+        # how far the centre sits past the pivot toward the lean (the lever of gravity), px
+        lever = (pivot[0] - far[0]) / 2 if left else (far[0] - pivot[0]) / 2
+        if i == wall_book:
+            # K1 / L1 wall: the top corner against the wall (paper: K1 in a window t_w wide)
+            if left:
+                high = c.left + d + (c.wall_thickness if c.wall_lean == "paper" else 0.0)
+                rows += _relaxed(f, f"{f}1:b{i}.wall", top[0], c.left - d, high, x, gate, big)
+            else:
+                thick = c.wall_thickness if c.right_wall == "symmetric" and c.wall_lean == "paper" else 0.0
+                rows += _relaxed(f, f"{f}1:b{i}.wall", top[0], c.right - d - thick, c.right + d, x, gate, big)
+            if c.lean_com_margin is not None:
+                rows += _relaxed(f, f"{f}2:b{i}.wall.lever", lever, c.lean_com_margin, INF, x, gate, big)
+            if c.lean_friction is not None:
+                # the wall pushes horizontally at the top corner: N (top_y − pivot_y) = m g a, N ≤ μ m g
+                mu = c.lean_friction
+                rows += _relaxed(
+                    f, f"{f}4:b{i}.wall", lever - mu * (top[1] - pivot[1]), -INF, 0.0, x, gate, big
+                )
+        else:
+            nb = i - 1 if left else i + 1
+            j = lay.pair_of(nb, i) if left else lay.pair_of(i, nb)
+            rows += _lean_support(model, x, th, side, i, nb, j, gate, pivot, top, lever)
+            if not c.lean_chains:
+                # K5 / L5: 1 ≤ 0 when both lean the same way (M per unmet literal otherwise)
+                chain = gate + _gate(model, (nb, side.mode, 1))
+                rows += _relaxed(f, f"{f}5:b{i}.no_chain", 1.0, -INF, 0.0, x, chain, big)
+            # K2 / L2: the centre on the leaning side of the neighbour's, and past its own pivot
+            x_nb = x[lay.book(nb, "x")]
+            margin = 0.0 if c.lean_com_margin is None else c.lean_com_margin
+            if left:
+                rows += _relaxed(f, f"K2:b{i}.x>=nb", xi - x_nb, 0.0, INF, x, gate, big)
+                rows += _relaxed(f, f"K2:b{i}.x<=v3", pivot[0] - xi, margin, INF, x, gate, big)
+            else:
+                rows += _relaxed(f, f"L2:b{i}.x>=v2", xi - pivot[0], margin, INF, x, gate, big)
+                rows += _relaxed(f, f"L2:b{i}.x<=nb", x_nb - xi, 0.0, INF, x, gate, big)
+        # K3 / L3: the pivot on the floor, the top tilted toward the lean
+        rows += _relaxed(f, f"{f}3:b{i}.floor", pivot[1], -d, d - c.solver_margin, x, gate, big)
+        r10 = x[lay.book(i, "r10")]
+        rows += _relaxed(f, f"{f}3:b{i}.{'r10>=0' if left else 'r10<=0'}", r10,
+                         0.0 if left else -INF, INF if left else 0.0, x, gate, model.big_m_sine)  # fmt: skip
+    return rows
+
+
+def _lean_support(
+    model: BookshelfModel,
+    x: Any,
+    th: _Theta,
+    side: _Lean,
+    i: int,
+    nb: int,
+    j: int,
+    gate: tuple[tuple[int, int], ...],
+    pivot: tuple[Any, Any],
+    top: tuple[Any, Any],
+    lever: Any,
+) -> list[Row]:
+    """K1 / L1 (the lean's contact on neighbour ``nb`` through pair j's line) and K4 / L4 (its friction)."""
+    c, f, big, rows = model.config, side.family, model.big_m_length, []
+    own = _relaxed(f, f"{f}1:b{i}.own.v{side.top}", _sep(model, x, j, top), 0.0, 0.0, x, gate, big, True)
+    # (gate, the neighbour's corner on the line, the heights the contact may be at)
+    if c.lean_support == "paper":
+        corner = _vertex(model, x, nb, side.paper_corner)
+        cases = [(gate, f"v{side.paper_corner}", corner, (corner[1], top[1]))]
+    else:
+        standing = gate + _gate(model, *((nb, m, 0) for m in _LYING))
+        corner = _vertex(model, x, nb, side.nb_corner["UP"])
+        cases = [(standing, f"v{side.nb_corner['UP']}", corner, ())]
+        rows += _standing_support(model, x, th, side, i, nb, j, standing, pivot, top, corner, lever)
+        for m in _LYING:
+            corner = _vertex(model, x, nb, side.nb_corner[m])
+            cases.append((gate + _gate(model, (nb, m, 1)), f"{m}.v{side.nb_corner[m]}", corner, (corner[1],)))
+        # on a lying neighbour the line is the leaning book's own face: its pivot on the line too
+        lying = gate + _gate(model, *((nb, m, 0) for m in _STANDING))
+        rows += _relaxed(
+            f, f"{f}1:b{i}.own.v{side.pivot}", _sep(model, x, j, pivot), 0.0, 0.0, x, lying, big, True
+        )
+    for k, (case_gate, name, corner, heights) in enumerate(cases):
+        nb_rows = _relaxed(
+            f, f"{f}1:b{i}.nb.{name}", _sep(model, x, j, corner), 0.0, 0.0, x, case_gate, big, True
+        )
+        if k == 0:  # the paper's order: the left book's corner first (K: the neighbour's, L: its own)
+            nb_rows = nb_rows + own if f == "K" else own + nb_rows
+        rows += nb_rows
+        if len(heights) == 1:
+            # the supporting corner is on the face, not above the leaning book's top corner
+            rows += _relaxed(
+                f, f"{f}1:b{i}.nb.{name}.below", corner[1] - top[1], -INF, 0.0, x, case_gate, big
+            )
+        for h, height in enumerate(heights):
+            rows += _friction(model, x, f"{f}4:b{i}.{name}.{h}", j, lever, height - pivot[1], case_gate)
+    return rows
+
+
+def _friction(
+    model: BookshelfModel, x: Any, label: str, j: int, lever: Any, rise: Any, gate: tuple, extra: Any = 0.0
+) -> list[Row]:
+    """K4 / L4: the floor holds the pivot. Torque balance about the pivot gives the contact force
+    N = m g a / ℓ, and |F_x| ≤ μ F_y at the floor is a (n_x + μ n_y) ≤ μ ℓ (n = ±a_j into the book,
+    a the lever); conservatively a (n_x + μ) ≤ μ · rise (n_y ≤ 1, ℓ ≥ the contact's rise above the
+    pivot). ``extra`` adds to the slack (a Θ-selected contact type)."""
+    mu = model.config.lean_friction
+    if mu is None:
+        return []
+    a0 = x[model.layout.pair(j, "a0")]
+    expr = lever * a0 + mu * lever - mu * rise - model.big_m_length * extra
+    return _relaxed(label[0], label, expr, -INF, 0.0, x, gate, model.big_m_length, True)
+
+
+def _standing_support(
+    model: BookshelfModel,
+    x: Any,
+    th: _Theta,
+    side: _Lean,
+    i: int,
+    nb: int,
+    j: int,
+    gate: tuple[tuple[int, int], ...],
+    pivot: tuple[Any, Any],
+    top: tuple[Any, Any],
+    corner: tuple[Any, Any],
+    lever: Any,
+) -> list[Row]:
+    """A lean on a standing neighbour (UP, KL, KR): the lower of the two top corners rests on the
+    other book's face. Which one is chosen by Θ: on a neighbour at least as tall, the leaning book's
+    top corner lies on the neighbour's face (the line through its two face corners) below its top
+    corner; on a shorter one, the neighbour's top corner lies on the leaning face (the line through
+    the pivot) below the leaning book's top corner."""
+    f, big, rows = side.family, model.big_m_length, []
+    taller = th.at_least_as_tall(nb, i)  # 1: the neighbour's face carries the contact
+    face = _vertex(model, x, nb, side.nb_face)
+    # slack for the other case: M when the case is not Θ's (a Θ constant, not a mode literal)
+    for case, own_face in (("taller", False), ("shorter", True)):
+        off = (1 - taller) if own_face is False else taller
+        base = f"{f}1:b{i}.nb.{case}"
+        line = _sep(model, x, j, pivot if own_face else face)
+        low = top[1] - corner[1] if not own_face else corner[1] - top[1]
+        rise = (top[1] if not own_face else corner[1]) - pivot[1]
+        rows += _relaxed(f, f"{base}.line", line + big * off, 0.0, INF, x, gate, big, True)
+        rows += _relaxed(f, f"{base}.line", line - big * off, -INF, 0.0, x, gate, big, True)
+        rows += _relaxed(f, f"{base}.below", low - big * off, -INF, 0.0, x, gate, big)
+        rows += _friction(model, x, f"{f}4:b{i}.{case}", j, lever, rise, gate, off)
+    return rows
 
 
 # ---- K: stored book leaning left on its left neighbour (or the left wall) ----
 def rows_k(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
-    lay, c, rows = model.layout, model.config, []
-    d, big = c.bin_offset, model.big_m_length
-    for i in range(model.n_books):
-        s = big * _off(model, x, i, "KL")
-        xi, v3 = x[lay.book(i, "x")], _vertex(model, x, i, 3)
-        if i == 0:
-            # K1 wall: the top-left corner rests in the left wall's window
-            rows += _relaxed(
-                "K", "K1:b0.wall", _vertex(model, x, 0, 4)[0], c.left - d, c.left + c.wall_thickness + d, s
-            )
-        else:
-            j = lay.pair_of(i - 1, i)
-            # K1: the line of pair (i−1, i) touches the neighbour's v1 and this book's v4
-            rows += _relaxed(
-                "K", f"K1:b{i}.nb.v1", _sep(model, x, j, _vertex(model, x, i - 1, 1)), 0.0, 0.0, s, True
-            )
-            rows += _relaxed(
-                "K", f"K1:b{i}.own.v4", _sep(model, x, j, _vertex(model, x, i, 4)), 0.0, 0.0, s, True
-            )
-            # K2: centre right of the neighbour's centre and left of its own floor corner v3
-            rows += _relaxed("K", f"K2:b{i}.x>=nb", xi - x[lay.book(i - 1, "x")], 0.0, INF, s)
-            rows += _relaxed("K", f"K2:b{i}.x<=v3", v3[0] - xi, 0.0, INF, s)
-        # K3: bottom-left corner on the floor, top tilted left
-        rows += _relaxed("K", f"K3:b{i}.floor", v3[1], -d, d, s)
-        rows += _relaxed(
-            "K",
-            f"K3:b{i}.r10>=0",
-            x[lay.book(i, "r10")],
-            0.0,
-            INF,
-            model.big_m_sine * _off(model, x, i, "KL"),
-        )
-    return rows
+    return _lean_rows(model, x, th, _K)
 
 
 # ---- L: stored book leaning right on its right neighbour (or the right wall) ----
 def rows_l(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
-    lay, c, rows = model.layout, model.config, []
-    d, big, last = c.bin_offset, model.big_m_length, model.n_books - 1
-    for i in range(model.n_books):
-        s = big * _off(model, x, i, "KR")
-        xi, v2 = x[lay.book(i, "x")], _vertex(model, x, i, 2)
-        if i == last:
-            # L1 wall: the top-right corner in the right wall's window (paper: asymmetric to K1)
-            low = c.right - d - (c.wall_thickness if c.right_wall == "symmetric" else 0.0)
-            rows += _relaxed("L", f"L1:b{i}.wall", _vertex(model, x, i, 1)[0], low, c.right + d, s)
-        else:
-            j = lay.pair_of(i, i + 1)
-            # L1: the line of pair (i, i+1) touches this book's v1 and the neighbour's v4
-            rows += _relaxed(
-                "L", f"L1:b{i}.own.v1", _sep(model, x, j, _vertex(model, x, i, 1)), 0.0, 0.0, s, True
-            )
-            rows += _relaxed(
-                "L", f"L1:b{i}.nb.v4", _sep(model, x, j, _vertex(model, x, i + 1, 4)), 0.0, 0.0, s, True
-            )
-            # L2: centre right of its own floor corner v2 and left of the neighbour's centre
-            rows += _relaxed("L", f"L2:b{i}.x>=v2", xi - v2[0], 0.0, INF, s)
-            rows += _relaxed("L", f"L2:b{i}.x<=nb", x[lay.book(i + 1, "x")] - xi, 0.0, INF, s)
-        # L3: bottom-right corner on the floor, top tilted right
-        rows += _relaxed("L", f"L3:b{i}.floor", v2[1], -d, d, s)
-        rows += _relaxed(
-            "L",
-            f"L3:b{i}.r10<=0",
-            x[lay.book(i, "r10")],
-            -INF,
-            0.0,
-            model.big_m_sine * _off(model, x, i, "KR"),
-        )
-    return rows
+    return _lean_rows(model, x, th, _L)
 
 
 FAMILY_ROWS: dict[str, Callable[[BookshelfModel, Any, _Theta], list[Row]]] = {

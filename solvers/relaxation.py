@@ -13,7 +13,7 @@ scalars (:class:`GridConfig`, §5.1); the log-encoded binary layout of the secti
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -81,15 +81,33 @@ class Poly:
         return {k: c for k, c in self.terms.items() if c != 0.0}
 
 
-def poly_rows(model: BookshelfModel, theta: np.ndarray | None, families: tuple[str, ...]) -> list[tuple]:
-    """Rows of ``families`` as (family, label, terms, lb, ub); Θ numeric, or symbolic when None.
+class PolyRow(NamedTuple):
+    """A model row as monomials: ``lb ≤ Σ terms ≤ ub``, enforced when ``gate``'s literals hold (Row.gate)."""
 
-    Symbolic Θ entries are the variables ``n_vars + k``; the objective is not a row (it has cos θ0).
+    family: str
+    label: str
+    terms: dict[tuple[int, ...], float]
+    lb: float
+    ub: float
+    gate: tuple[tuple[int, int], ...]
+
+
+def poly_rows(model: BookshelfModel, theta: np.ndarray | None, families: tuple[str, ...]) -> list[PolyRow]:
+    """Rows of ``families`` as :class:`PolyRow`; Θ numeric, or symbolic when None.
+
+    Symbolic Θ entries are the variables ``n_vars + k`` (k over ``model.extended_theta``'s entries); the
+    objective is not a row (it has cos θ0).
     """
     n = model.layout.n_vars
     xs = [Poly.var(i) for i in range(n)]
-    th = [Poly.var(n + k) for k in range(model.theta_size)] if theta is None else np.asarray(theta, float)
-    return [(r.family, r.label, Poly._of(r.expr).clean(), r.lb, r.ub) for r in model.rows(xs, th, families)]
+    if theta is None:  # symbolic Θ, its features (model.extended_theta) parameters of their own
+        th = [Poly.var(n + k) for k in range(model.theta_size + model.n_theta_features)]
+    else:
+        th = np.asarray(theta, float)
+    return [
+        PolyRow(r.family, r.label, Poly._of(r.expr).clean(), r.lb, r.ub, r.gate)
+        for r in model.rows(xs, th, families)
+    ]
 
 
 # ---- grids (§5.1) ----
@@ -247,12 +265,12 @@ class Monomials:
     products: tuple[tuple[int, int], ...]  # (a index, v index) of each ω = a·v
 
 
-def bilinear_monomials(model: BookshelfModel, layout: BinaryLayout, rows: list[tuple]) -> Monomials:
+def bilinear_monomials(model: BookshelfModel, layout: BinaryLayout, rows: list[PolyRow]) -> Monomials:
     """Squares and products of continuous variables in ``rows`` (ordered by first appearance)."""
     squares: dict[int, None] = {}
     products: dict[tuple[int, int], None] = {}
     n_cont = model.layout.z_start
-    for _, label, terms, _, _ in rows:
+    for _, label, terms, *_ in rows:
         for key in terms:
             xs = [i for i in key if i < n_cont]
             if len(xs) < 2:

@@ -5,7 +5,7 @@ import pytest
 
 from bookshelf_env import sample_instance, verify
 from solvers.miqp import MIQPSettings, MIQPSolver
-from solvers.model import FAMILIES, BookshelfModel
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig
 from solvers.pinned_qp import PinnedQP
 from solvers.polish import ExactPolisher
 from solvers.relaxation import (
@@ -70,8 +70,9 @@ def test_encoding_is_plain_binary_lsb_first():
     assert layout.sections(bits)[0] == 5
 
 
-def test_poly_rows_equal_the_model_rows_numerically(instances):
-    model = BookshelfModel(3)
+@pytest.mark.parametrize("profile", ["paper", "physical"])
+def test_poly_rows_equal_the_model_rows_numerically(instances, profile):
+    model = BookshelfModel(3, ModelConfig.profile(profile))
     inst = instances[0]
     rng = np.random.default_rng(0)
     x = rng.normal(size=model.layout.n_vars)
@@ -80,10 +81,10 @@ def test_poly_rows_equal_the_model_rows_numerically(instances):
     for theta in (inst.theta, None):
         rows = poly_rows(model, theta, families)
         point = np.concatenate([x, inst.theta])
-        for r, (_, label, terms, lb, ub) in zip(exact, rows, strict=True):
+        for r, (_, label, terms, lb, ub, gate) in zip(exact, rows, strict=True):
             value = sum(c * np.prod(point[list(k)]) for k, c in terms.items())
             assert value == pytest.approx(float(r.expr), abs=1e-9), label
-            assert (lb, ub) == (r.lb, r.ub)
+            assert (lb, ub, gate) == (r.lb, r.ub, r.gate)
 
 
 def test_twenty_squares_and_ninety_six_products_are_replaced():

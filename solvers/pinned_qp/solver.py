@@ -99,7 +99,8 @@ class PinnedQP:
     """Algorithm 2's pinned QP; ``solve(instance, binaries) -> SolveResult`` (found = QP-feasible).
 
     One backend object per (N, shelf) is kept and updated in place. A candidate whose mode bits
-    are not one-hot per book is rejected without a solve (status ``"invalid_modes"``).
+    are not one-hot per book is rejected without a solve (status ``"invalid_modes"``), and so is one
+    that breaks a rule on the modes alone (the physical model's K5 / L5: ``"infeasible_modes"``).
     """
 
     def __init__(
@@ -134,7 +135,7 @@ class PinnedQP:
         if tk not in self._theta_cache:
             if len(self._theta_cache) > 64:
                 self._theta_cache.clear()
-            mono = st.theta_monomials(theta)
+            mono = st.theta_monomials(st.model.extended_theta(theta))
             lin_vals = st.lin_map @ mono  # per COO entry: θ-dependent coefficients
             consts = st.const_map @ mono  # per model row
             self._theta_cache[tk] = (lin_vals, consts, st.linear_cost(theta), mono)
@@ -183,10 +184,13 @@ class PinnedQP:
         # bounds of the model rows: constant and the mode binary moved to the right-hand side
         lo, hi = np.empty(st.m), np.empty(st.m)
         nmr = st.n_model_rows
-        zon = np.where(st.row_z >= 0, z[np.maximum(st.row_z, 0)], 1.0)
-        shift = consts + st.row_zcoef * 1.0  # value of the z part when the mode is on
-        lo[:nmr] = np.where(zon > 0.5, st.row_lb - shift, -np.inf)
-        hi[:nmr] = np.where(zon > 0.5, st.row_ub - shift, np.inf)
+        zon = np.all((st.gate_z < 0) | (z[np.maximum(st.gate_z, 0)] == st.gate_req), axis=1)
+        shift = consts + st.row_zcoef  # value of the z part where the gate holds
+        lo[:nmr] = np.where(zon, st.row_lb - shift, -np.inf)
+        hi[:nmr] = np.where(zon, st.row_ub - shift, np.inf)
+        mode_only = st.mode_only_rows
+        if np.any((lo[mode_only] > 1e-9) | (hi[mode_only] < -1e-9)):
+            return "infeasible_modes"  # a rule on the modes alone fails: no QP to solve
         lo[nmr : st.r_hull] = hi[nmr : st.r_hull] = -(sb[:, 0] * sb[:, 1])
         if st.form == "corners":
             lo[st.r_hull :] = hi[st.r_hull :] = np.tile([0.0, 0.0, 1.0], len(st.products))

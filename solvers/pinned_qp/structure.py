@@ -42,18 +42,20 @@ class QPStructure:
         lin_src: list[tuple[int, int, float]] = []  # (entry, θ-monomial, coefficient)
         const_val: dict[int, float] = {}
         lam_ent: list[tuple[int, int, int, float]] = []  # (entry, product, corner, scale)
-        self.row_lb, self.row_ub, self.row_z = [], [], []
+        self.row_lb, self.row_ub = [], []
         row_const: list[tuple[int, int, float]] = []  # (row, θ-monomial, coefficient)
-        row_zcoef: list[float] = []
+        row_gates: list[tuple[tuple[int, int], ...]] = []  # (index into z, required value) per row
+        row_zcoef: list[float] = []  # the rows' z part where every gate literal holds
 
         def entry(r: int, c: int) -> int:
             ent_r.append(r)
             ent_c.append(c)
             return len(ent_r) - 1
 
-        for r, (_, label, terms, lb, ub) in enumerate(rows):
+        for r, (_, label, terms, lb, ub, gate) in enumerate(rows):
             zs, lin = [], {}
             zc = 0.0
+            required = dict(gate)
             for key, coef in terms.items():
                 xk = tuple(i for i in key if i < nx)
                 zk = tuple(i for i in key if nx <= i < nv)
@@ -61,8 +63,10 @@ class QPStructure:
                 if zk:
                     if len(zk) > 1 or xk or tk:
                         raise NotImplementedError(f"row {label}: z enters as {key}")
+                    if zk[0] not in required:
+                        raise NotImplementedError(f"row {label}: z {zk[0]} is not in the row's gate")
                     zs.append(zk[0])
-                    zc += coef
+                    zc += coef * required[zk[0]]
                 elif not xk:
                     row_const.append((r, th_index(tk), coef))
                 elif len(xk) == 1:
@@ -81,9 +85,7 @@ class QPStructure:
             for i, srcs in lin.items():
                 e = entry(r, i)
                 lin_src += [(e, t, coef) for t, coef in srcs]
-            if len(set(zs)) > 1:
-                raise NotImplementedError(f"row {label}: more than one mode binary")
-            self.row_z.append(zs[0] - nx if zs else -1)
+            row_gates.append(tuple((k - nx, req) for k, req in gate))
             row_zcoef.append(zc)
             self.row_lb.append(lb)
             self.row_ub.append(ub)
@@ -138,12 +140,24 @@ class QPStructure:
         self.hull_v = np.array(hull_v, dtype=int)
         self.env = np.array(env, dtype=int).reshape(-1, 4, 2)  # (product, row e, a / v entry)
         self.row_lb, self.row_ub = np.array(self.row_lb), np.array(self.row_ub)
-        self.row_z, self.row_zcoef = np.array(self.row_z), np.array(row_zcoef)
+        self.row_zcoef = np.array(row_zcoef)
+        # gate literals padded to one width: a row is enforced when z[gate_z] == gate_req everywhere
+        width = max((len(g) for g in row_gates), default=0)
+        self.gate_z = np.full((n_model_rows, width), -1)
+        self.gate_req = np.zeros((n_model_rows, width))
+        for r, g in enumerate(row_gates):
+            for k, (iz, req) in enumerate(g):
+                self.gate_z[r, k], self.gate_req[r, k] = iz, req
+        gated = np.any(self.gate_z >= 0, axis=1)
+        # model rows with no variable (a rule on the modes alone, e.g. model K5): checked, not solved
+        has_entry = np.zeros(n_model_rows, dtype=bool)
+        has_entry[[r for r in ent_r if r < n_model_rows]] = True
+        self.mode_only_rows = np.nonzero(~has_entry)[0]
         self.row_eq = np.zeros(self.m, dtype=bool)
-        self.row_eq[:n_model_rows] = (self.row_lb == self.row_ub) & (self.row_z < 0)
+        self.row_eq[:n_model_rows] = (self.row_lb == self.row_ub) & ~gated
         self.row_eq[n_model_rows:r0] = True  # chords
         self.row_eq[r0:] = form == "corners"  # hull equalities; envelope rows are inequalities
-        assert not np.any(self.row_eq[:n_model_rows] & (self.row_z >= 0)), "mode rows are one-sided"
+        assert not np.any((self.row_lb == self.row_ub) & gated), "mode rows are one-sided"
         # CSC pattern of the full row block and the permutation COO entry -> CSC data slot
         coo = sp.coo_matrix((np.arange(1, n_ent + 1, dtype=float), (ent_r, ent_c)), shape=(self.m, self.n))
         csc = coo.tocsc()
