@@ -498,6 +498,7 @@ def write_summary(rows: list[dict], args: Args) -> str:
         f"# Evaluation summary\n\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
         f"{platform.machine()}, {os.cpu_count()} cores, commit {commit or 'unknown'}\n\n"
         f"Command: `python {' '.join(sys.argv)}`\n\n"
+        f"Model rows: `{args.model}` (`--model`; `paper` is the paper's Table I setting).\n\n"
         "Times in ms (online wall clock); time, objective (px², constant dropped) and trials "
         "are averaged over verified successes; success is judged by `verify`.\n\n"
     )

@@ -831,31 +831,34 @@ def _lean_support(
     """K1 / L1 (the lean's contact on neighbour ``nb`` through pair j's line) and K4 / L4 (its friction)."""
     c, f, big, rows = model.config, side.family, model.big_m_length, []
     own = _relaxed(f, f"{f}1:b{i}.own.v{side.top}", _sep(model, x, j, top), 0.0, 0.0, x, gate, big, True)
-    # (gate, the neighbour's corner on the line, the heights the contact may be at)
+    # per case: (gate, name, the neighbour's corner on the line, whether that corner must lie below
+    # the top corner, the heights the contact may be at for the friction rows)
     if c.lean_support == "paper":
         corner = _vertex(model, x, nb, side.paper_corner)
-        cases = [(gate, f"v{side.paper_corner}", corner, (corner[1], top[1]))]
+        # the contact is the neighbour's corner or the top corner: friction with the lower of both
+        cases = [(gate, f"v{side.paper_corner}", corner, False, (corner[1], top[1]))]
     else:
         standing = gate + _gate(model, *((nb, m, 0) for m in _LYING))
         corner = _vertex(model, x, nb, side.nb_corner["UP"])
-        cases = [(standing, f"v{side.nb_corner['UP']}", corner, ())]
+        cases = [(standing, f"v{side.nb_corner['UP']}", corner, False, ())]  # the rest: _standing_support
         rows += _standing_support(model, x, th, side, i, nb, j, standing, pivot, top, corner, lever)
         for m in _LYING:
             corner = _vertex(model, x, nb, side.nb_corner[m])
-            cases.append((gate + _gate(model, (nb, m, 1)), f"{m}.v{side.nb_corner[m]}", corner, (corner[1],)))
+            name = f"{m}.v{side.nb_corner[m]}"
+            cases.append((gate + _gate(model, (nb, m, 1)), name, corner, True, (corner[1],)))
         # on a lying neighbour the line is the leaning book's own face: its pivot on the line too
         lying = gate + _gate(model, *((nb, m, 0) for m in _STANDING))
         rows += _relaxed(
             f, f"{f}1:b{i}.own.v{side.pivot}", _sep(model, x, j, pivot), 0.0, 0.0, x, lying, big, True
         )
-    for k, (case_gate, name, corner, heights) in enumerate(cases):
+    for k, (case_gate, name, corner, below, heights) in enumerate(cases):
         nb_rows = _relaxed(
             f, f"{f}1:b{i}.nb.{name}", _sep(model, x, j, corner), 0.0, 0.0, x, case_gate, big, True
         )
         if k == 0:  # the paper's order: the left book's corner first (K: the neighbour's, L: its own)
             nb_rows = nb_rows + own if f == "K" else own + nb_rows
         rows += nb_rows
-        if len(heights) == 1:
+        if below:
             # the supporting corner is on the face, not above the leaning book's top corner
             rows += _relaxed(
                 f, f"{f}1:b{i}.nb.{name}.below", corner[1] - top[1], -INF, 0.0, x, case_gate, big
