@@ -39,6 +39,7 @@ from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_in
 from policies import available_policies, fitted_learner, make_policy, policy_spec, report
 from policies.cli import add_dataclass_arguments, dataclass_values
 from policies.registry import PolicySpec, add_spec, learner_artifact, learner_cache, takes_option
+from solvers.model import MODEL_PROFILES, ModelConfig
 from solvers.result import SolveResult
 
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
@@ -92,6 +93,14 @@ class Args:
             "carry it, and it is part of a record's identity: a rerun with another strategy computes anew"
         },
     )
+    model: str = field(
+        default="paper",
+        metadata={
+            "help": "the MIBLP's rows for every solver: paper (the paper's rows, Table I) or physical "
+            "(real lean contacts, friction, a centre-of-mass margin: solvers.model.ModelConfig.physical). "
+            "Recorded in every result and part of its identity"
+        },
+    )
     summary_only: bool = field(
         default=False, metadata={"help": "no solving: summarise what results.jsonl in --out holds"}
     )
@@ -136,6 +145,8 @@ class Args:
                     f"train.py fit --learner knn artifact), got {list(self.methods) or 'none'}"
                     + (f"; {plain} use no learner" if plain else "")
                 )
+        if self.model not in MODEL_PROFILES:
+            raise ValueError(f"--model must be one of {MODEL_PROFILES}, got {self.model!r}")
         if self.mpcc_strategy:
             from policies.pipelines import check_strategy
 
@@ -307,7 +318,9 @@ def policy_for(args: Args, method: str, size: int):
         options = {}
         if args.mpcc_strategy and takes_option(method, "mpcc_strategy"):
             options["mpcc_strategy"] = args.mpcc_strategy
-        _POLICIES[key] = make_policy(method, n_books=args.n_books, learner=learner, **options)
+        _POLICIES[key] = make_policy(
+            method, n_books=args.n_books, learner=learner, model=args.model, **options
+        )
     return _POLICIES[key]
 
 
@@ -322,7 +335,7 @@ def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]], str]) -
         rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver)
         if args.learner_path is not None and spec.needs_data:
             rec["learner_path"] = str(args.learner_path)
-        out.append({**rec, "identity": identity})
+        out.append({**rec, "model": args.model, "identity": identity})
     return out
 
 
@@ -349,6 +362,7 @@ def run_identity(args: Args, spec: PolicySpec) -> str:
         "instances": str(args.theta_file) if args.theta_file is not None else "seeds",
         "training_data": str(args.data_dir / f"n{args.n_books}_mpcc") if spec.needs_data else None,
         "mpcc_strategy": args.mpcc_strategy if takes_option(spec.name, "mpcc_strategy") else None,
+        "model": asdict(ModelConfig.profile(args.model)),
     }
     if args.learner_path is not None and spec.needs_data:  # a given artifact: its arrays decide
         what["training_data"] = None
@@ -457,8 +471,8 @@ def run(args: Args) -> list[dict]:
 # ---- summary (the tables and figures are policies.report's) -------------------------------------
 
 
-def summary_header() -> str:
-    """The lines above summary.md's table: when, where, which commit, which command."""
+def summary_header(model: str = "paper") -> str:
+    """The lines above summary.md's table: when, where, which commit, which command, which model."""
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
@@ -469,6 +483,7 @@ def summary_header() -> str:
         f"# Evaluation summary\n\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
         f"{platform.machine()}, {os.cpu_count()} cores, commit {commit or 'unknown'}\n\n"
         f"Command: `python {' '.join(sys.argv)}`\n\n"
+        f"Model rows: `{model}` (`--model`; `paper` is the paper's Table I setting).\n\n"
     )
 
 
@@ -501,7 +516,7 @@ def _main(args: Args) -> None:
     else:
         records = run(args)
     rows = report.summarise(records, args.n_books)
-    table = report.write_summary(rows, args.out, summary_header())
+    table = report.write_summary(rows, args.out, summary_header(args.model))
     report.write_plots(records, args.out, args.n_books, args.pictures)
     print(table)
     print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and the figures (PNG and PDF)")
