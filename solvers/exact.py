@@ -283,8 +283,15 @@ class ExactResolver:
             margin = model.config.lean_com_margin
             leaning = mode in ("KL", "KR") and (on_neighbour or margin is not None)
             min_lean = min_lean_angle(*instance.sizes[b], margin or 0.0) if leaning else 0.0
+            rest_tilt = None
+            if model.config.floor_offset is not None and mode in ("UP", "LL", "LR"):
+                # a resting book within floor_offset of its height: tilting lifts its centre by
+                # (half the side it turns over) · sin(tilt), which must stay inside the row
+                half_side = instance.sizes[b][0 if mode == "UP" else 1] / 2
+                room = 0.9 * (model.floor_offset - model.config.solver_margin)
+                rest_tilt = float(np.arcsin(min(1.0, room / half_side)))
             thetas[b] = clip_angle(
-                float(raw[b]), *mode_angle_range(mode, model.config.angle_offset, min_lean)
+                float(raw[b]), *mode_angle_range(mode, model.config.angle_offset, min_lean, rest_tilt)
             )
             if thetas[b] != raw[b]:
                 clipped.append(b)
@@ -494,19 +501,24 @@ def min_lean_angle(width: float, height: float, margin: float = 0.0) -> float:
     return float(np.arctan2(width, height) + np.arcsin(min(margin / r, 1.0)))
 
 
-def mode_angle_range(mode: str, angle_offset: float, min_lean: float = 0.0) -> tuple[float, float]:
+def mode_angle_range(
+    mode: str, angle_offset: float, min_lean: float = 0.0, rest_tilt: float | None = None
+) -> tuple[float, float]:
     """θ range (rad) of a mode within [−π/2, π/2], from the rows H–L of :mod:`solvers.model`.
 
     UP |sin θ| ≤ ε_θ; LL sin θ ≥ 1 − ε_θ; LR sin θ ≤ −1 + ε_θ (H1–J1); KL θ ≥ 0, KR θ ≤ 0 (K3 /
     L3). ``min_lean`` = atan(W/H) for a book leaning on a neighbour: with R fixed, K2's
     x_i ≤ v3.x (L2's v2.x ≤ x_i) is exactly tan |θ| ≥ W/H, and an MPCC's cheapest lean sits on
-    that bound. Bounds other than 0 and ±π/2 are pulled inwards by ``_ANGLE_MARGIN`` so the rows
-    hold after rounding instead of failing by 1e-9.
+    that bound. ``rest_tilt`` (rad) narrows UP, LL and LR to that tilt from straight (the physical
+    model's floor rows). Bounds other than 0 and ±π/2 are pulled inwards by ``_ANGLE_MARGIN`` so the
+    rows hold after rounding instead of failing by 1e-9.
     """
     half = np.pi / 2
     upright = max(float(np.arcsin(angle_offset)) - _ANGLE_MARGIN, 0.0)
     lying = min(float(np.arcsin(1 - angle_offset)) + _ANGLE_MARGIN, half)
     lean = min(min_lean + _ANGLE_MARGIN, half) if min_lean > 0 else 0.0
+    if rest_tilt is not None:  # the physical model's floor rows keep resting books straighter
+        upright, lying = min(upright, rest_tilt), max(lying, half - rest_tilt)
     ranges = {
         "UP": (-upright, upright),
         "LL": (lying, half),

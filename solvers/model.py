@@ -97,6 +97,7 @@ class ModelConfig:
     wall_lean: Literal["paper", "contact"] = "paper"  # contact: the top corner within δ of the wall's face
     solver_margin: float = 0.0  # kept inside the verifier's lines: r00 ≥ it, floor contacts ≤ δ − it (px)
     lean_chains: bool = True  # False: no book leans on a neighbour leaning the same way (K5 / L5)
+    floor_offset: float | None = None  # px a resting book may hover (H1–L3 floor rows); None: δ
 
     @classmethod
     def physical(cls, **overrides: Any) -> ModelConfig:
@@ -108,23 +109,30 @@ class ModelConfig:
           left / right, v1 / v3 of a right one) lies on that face below its top corner. The paper's
           rows put the neighbour's v1 / v4 on the line whatever its mode, which for a lying
           neighbour is a floor corner: a phantom support (10 of 17 claimed-but-rejected placements).
-        - ``lean_friction=0.06``: the floor holds the pivot, a (n_x + μ n_y) ≤ μ ℓ, in the
+        - ``lean_friction=0.04``: the floor holds the pivot, a (n_x + μ n_y) ≤ μ ℓ, in the
           conservative form a (n_x + μ) ≤ μ (Q_y − pivot_y) (n_y ≤ 1, ℓ ≥ the contact's height), with
-          μ = 0.6 × pymunk's book–floor 0.1: leans whose statics need 0.7× the friction slide in
-          pymunk (rounded corners, the impact of settling; tests/test_physical_model.py).
+          μ = 0.4 × pymunk's book–floor 0.1. Solutions sit on this row (leaning further moves the
+          others less), and pymunk's rounded corners and the impact of settling into a contact make
+          leans at 0.5–0.7 × the statics' friction slide (measured on claimed placements,
+          BENCHMARKS.md "The physical model"; tests/test_physical_model.py).
         - ``lean_com_margin=0.5``: the centre of mass 0.5 px past the pivot toward the lean, wall
           leans included (the paper checks it for neighbour leans only, with no margin).
         - ``wall_lean="contact"``: a wall lean's top corner within δ of the wall's face, not in a
           window t_w = 7 px wide (the physics' walls are faces at ±W_s/2).
-        - ``solver_margin=1e-3``: solutions stay that far inside the verifier's lines, which solver
-          tolerances otherwise cross: r00 ≥ 1e-3 (IPOPT relaxes bounds by 1e-8, and a lying book at
-          cos θ = −1e-8 is "upside down" to ``verify``) and floor contacts at most δ − 1e-3 high.
+        - ``solver_margin=1e-4``: solutions stay that far inside the verifier's lines, which solver
+          tolerances otherwise cross: r00 ≥ 1e-4 (IPOPT relaxes bounds by 1e-8, and a lying book at
+          cos θ = −1e-8 is "upside down" to ``verify``) and floor contacts 1e-4 px inside their rows.
+        - ``floor_offset=0.05``: a resting book's centre within 0.05 px of its resting height, a
+          leaning book's pivot within 0.05 px of the floor, not δ = 1.5 px: a support hovering
+          0.7 px drops under its leaning neighbour, which then falls into it and slides. On the
+          centre this also keeps upright and lying books straight (|θ| ≲ 2 · 0.05 / W).
         - ``lean_chains=False``: no book leans on a neighbour that leans the same way. The friction
           rows are one book's statics; a chain loads the lower book with the upper one's push, and
           measured chains slid where each book alone would hold.
         """
-        base = {"lean_support": "contact", "lean_friction": 0.06, "lean_com_margin": 0.5,
-                "wall_lean": "contact", "solver_margin": 1e-3, "lean_chains": False}  # fmt: skip
+        base = {"lean_support": "contact", "lean_friction": 0.04, "lean_com_margin": 0.5,
+                "wall_lean": "contact", "solver_margin": 1e-4, "lean_chains": False,
+                "floor_offset": 0.05}  # fmt: skip
         return cls(**{**base, **overrides})
 
     @classmethod
@@ -158,6 +166,10 @@ class ModelConfig:
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"ModelConfig.{name} must be positive and finite, got {value!r}")
+        if self.floor_offset is not None and not (np.isfinite(self.floor_offset) and self.floor_offset > 0):
+            raise ValueError(
+                f"ModelConfig.floor_offset must be None or positive (px), got {self.floor_offset!r}"
+            )
         for name in ("bin_offset", "wall_thickness", "solver_margin"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
@@ -366,6 +378,12 @@ class BookshelfModel:
     @property
     def theta_size(self) -> int:
         return 5 * self.n_books + 2
+
+    @property
+    def floor_offset(self) -> float:
+        """px a resting book may hover (ModelConfig.floor_offset, else δ)."""
+        c = self.config
+        return c.bin_offset if c.floor_offset is None else c.floor_offset
 
     @property
     def n_theta_features(self) -> int:
@@ -702,7 +720,9 @@ def rows_g(model: BookshelfModel, x: Any, th: _Theta) -> list[Row]:
 
 def _floor_rest(model: BookshelfModel, x: Any, th: _Theta, family: str, mode: str, lying: bool) -> list[Row]:
     """Centre height at W/2 (lying) or H/2 (upright), ± δ, when the mode is on."""
-    rows, d, top = [], model.config.bin_offset, model.config.bin_offset - model.config.solver_margin
+    c, rows = model.config, []
+    d = model.floor_offset
+    top = d - c.solver_margin
     for b in range(model.layout.n_bodies):
         half = th.width(b) / 2 if lying else th.height(b) / 2
         gate = _gate(model, (b, mode, 1))
@@ -808,7 +828,8 @@ def _lean_rows(model: BookshelfModel, x: Any, th: _Theta, side: _Lean) -> list[R
                 rows += _relaxed(f, f"L2:b{i}.x>=v2", xi - pivot[0], margin, INF, x, gate, big)
                 rows += _relaxed(f, f"L2:b{i}.x<=nb", x_nb - xi, 0.0, INF, x, gate, big)
         # K3 / L3: the pivot on the floor, the top tilted toward the lean
-        rows += _relaxed(f, f"{f}3:b{i}.floor", pivot[1], -d, d - c.solver_margin, x, gate, big)
+        floor = model.floor_offset
+        rows += _relaxed(f, f"{f}3:b{i}.floor", pivot[1], -floor, floor - c.solver_margin, x, gate, big)
         r10 = x[lay.book(i, "r10")]
         rows += _relaxed(f, f"{f}3:b{i}.{'r10>=0' if left else 'r10<=0'}", r10,
                          0.0 if left else -INF, INF if left else 0.0, x, gate, model.big_m_sine)  # fmt: skip

@@ -59,7 +59,7 @@ def _worst(model: BookshelfModel, x: np.ndarray, inst: Instance) -> float:
 
 
 LYING = (30.0, 60.0)  # the lying neighbour: 30 px high, its right end at x = −20
-LYING_POSE = [-50.0, 15.061, -np.pi / 2 + 2e-3]  # lying on its right side (LR), r00 above the 1e-3 margin
+LYING_POSE = [-50.0, 15.0061, -np.pi / 2 + 2e-4]  # lying on its right side (LR), r00 above the 1e-4 margin
 
 
 def _pivot_under_lying_top_corner(phi: float) -> float:
@@ -87,9 +87,9 @@ def test_a_lean_on_a_lying_neighbours_floor_corner_is_paper_feasible_physically_
 
 
 def test_a_lean_on_a_lying_neighbours_top_corner_is_physically_feasible_and_stands():
-    # 0.28 rad: the statics need 0.45× pymunk's floor friction; at 0.3 rad (0.71×) pymunk lets it
-    # slide, and the rows with μ = 0.06 refuse it (test_friction_rows_refuse_...)
-    inst = _scene(LYING, LYING_POSE, _pose_from_pivot(_pivot_under_lying_top_corner(0.28), 0.28))
+    # 0.26 rad: the statics need 0.2× pymunk's floor friction; at 0.3 rad (0.71×) pymunk lets it
+    # slide, and the rows with μ = 0.04 refuse it (test_friction_rows_refuse_...)
+    inst = _scene(LYING, LYING_POSE, _pose_from_pivot(_pivot_under_lying_top_corner(0.26), 0.26))
     v = _corners(inst)
     physical = BookshelfModel(3, ModelConfig.physical())
     x_face = _x(physical, inst, (v[1, 2], v[1, 3]))
@@ -123,7 +123,7 @@ def test_a_lean_on_a_standing_neighbours_face_needs_its_corner_below_the_neighbo
 @pytest.mark.parametrize("phi", [0.3, 0.9])
 def test_friction_rows_refuse_a_lean_the_floor_cannot_hold(phi):
     """Leans on the lying neighbour's top corner that pymunk lets slide: geometry fine, the floor's
-    friction (μ = 0.06 in the rows) too little; the rows without friction accept them."""
+    friction (μ = 0.04 in the rows) too little; the rows without friction accept them."""
     inst = _scene(LYING, LYING_POSE, _pose_from_pivot(_pivot_under_lying_top_corner(phi), phi))
     v = _corners(inst)
     without = BookshelfModel(3, ModelConfig.physical(lean_friction=None))
@@ -161,16 +161,8 @@ def test_paper_rows_are_the_default_and_the_physical_rows_only_add_or_tighten():
     physical_labels = {r.label for r in physical.rows(x, theta)}
     # the paper's K1 on a neighbour's v1 / v4 is kept for standing neighbours only
     assert paper_labels - physical_labels == set()
-    assert {lab.split(":")[0] for lab in physical_labels - paper_labels} <= {
-        "K1",
-        "K2",
-        "K4",
-        "K5",
-        "L1",
-        "L2",
-        "L4",
-        "L5",
-    }
+    added = {lab.split(":")[0] for lab in physical_labels - paper_labels}
+    assert added <= {"K1", "K2", "K4", "K5", "L1", "L2", "L4", "L5"}
     with pytest.raises(ValueError, match="lean_friction"):
         ModelConfig(lean_friction=-1.0)
     with pytest.raises(ValueError, match="lean_support"):
