@@ -3,6 +3,7 @@
 - zero: all zeros, the solver default (the paper's "zero initial guess");
 - manual: the before-scene (the 4-book settled scene the generator knows). It is privileged
   information: the observation Θ does not carry it;
+- theta: Θ's own stored poses, the in-hand book on the floor at the shelf's centre;
 - from a placement: any (N+1, 3) array of poses, e.g. a neighbour's solution or Θ's own poses;
 - from a solution vector: a stored x, checked and copied;
 - :func:`initial_guess_vector` turns any of these (a name, a placement, an x, a SolveResult) into x0:
@@ -11,12 +12,18 @@
 From poses, every block of x is built exactly: p, R(θ), the vertices, modes by the §6 rule on
 sin θ, and for each pair an exact separating line of the two fixed rectangles (the separating
 axis of largest gap, ||a|| = 1, b halfway, left member on the ≤ side).
+
+An in-hand book taller than the shelf cannot stand in it, and from an upright start (mode UP) the
+MPCC never finds the lying mode: every named or placement guess lays such a book down on the floor
+(:func:`lay_down_tall_in_hand`, mode LR) instead. Generated instances never have one (heights
+50–90 px, shelf 110 px), so their guesses are unchanged.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from bookshelf_env.gap import in_hand_footprint
 from bookshelf_env.geometry import vertices, wrap_angle
 from bookshelf_env.instance import Instance
 from solvers.model import BookshelfModel
@@ -75,6 +82,34 @@ def _edge_normals(poly: np.ndarray) -> np.ndarray:
     return normals / np.linalg.norm(normals, axis=1, keepdims=True)
 
 
+def lay_down_tall_in_hand(instance: Instance, placement: np.ndarray) -> np.ndarray:
+    """``placement`` (a copy) with the in-hand book lying on the floor if it is taller than the shelf.
+
+    Lying means θ = −π/2 (mode LR: the angle ``wrap_angle`` gives every lying pose, so the mode and
+    the rotation block of x agree), its centre half its width above the floor, its x moved just
+    enough to keep it inside the shelf. A book that fits upright, or fits neither way, is left as
+    it is.
+    """
+    out = np.array(placement, dtype=float)
+    footprint = in_hand_footprint(instance)
+    if footprint is None or footprint[2] == 0.0:
+        return out
+    length, y, _ = footprint
+    shelf = instance.shelf
+    x = float(np.clip(out[-1, 0], shelf.left + length / 2, shelf.right - length / 2))
+    out[-1] = (x, y, -np.pi / 2)
+    return out
+
+
+def _in_hand_start(instance: Instance, placement: np.ndarray) -> tuple[np.ndarray, str]:
+    """The named guesses' start: the in-hand book upright (mode UP) if it fits under the shelf's
+    top, else laid down (:func:`lay_down_tall_in_hand`) in its lying mode."""
+    if instance.in_hand.height <= instance.shelf.height:
+        return np.asarray(placement, dtype=float), "UP"
+    laid = lay_down_tall_in_hand(instance, placement)
+    return laid, in_hand_mode(float(laid[-1, 2]))
+
+
 def zero_guess(model: BookshelfModel) -> np.ndarray:
     """All zeros: the solver default."""
     return np.zeros(model.layout.n_vars)
@@ -127,7 +162,8 @@ def guess_from_placement(
 
 
 def manual_guess(model: BookshelfModel, instance: Instance) -> np.ndarray:
-    """The paper's manual guess: the before-scene's poses, modes by the §6 rule, in-hand upright.
+    """The paper's manual guess: the before-scene's poses, modes by the §6 rule, in-hand upright
+    (lying if it is taller than the shelf).
 
     Reads ``instance.before_placement``, privileged information the observation does not carry.
 
@@ -140,7 +176,8 @@ def manual_guess(model: BookshelfModel, instance: Instance) -> np.ndarray:
             "this instance has none, e.g. because it was built with Instance.from_theta. "
             "Use the zero guess or a guess from a placement instead."
         )
-    return guess_from_placement(model, instance.sizes, instance.before_placement, in_hand="UP")
+    placement, mode = _in_hand_start(instance, instance.before_placement)
+    return guess_from_placement(model, instance.sizes, placement, in_hand=mode)
 
 
 def guess_from_solution(model: BookshelfModel, x: np.ndarray) -> np.ndarray:
@@ -149,7 +186,11 @@ def guess_from_solution(model: BookshelfModel, x: np.ndarray) -> np.ndarray:
 
 
 def initial_guess_vector(model: BookshelfModel, instance: Instance, guess: Guess) -> np.ndarray:
-    """x0 in ``model``'s layout for any guess the solvers accept (name, placement, x, SolveResult)."""
+    """x0 in ``model``'s layout for any guess the solvers accept (name, placement, x, SolveResult).
+
+    A named or placement guess lays an in-hand book taller than the shelf down (module docstring);
+    a solution vector is taken as it is.
+    """
     if isinstance(guess, SolveResult):
         if guess.x is None:
             raise ValueError("a SolveResult used as a guess must carry its solution vector x")
@@ -160,12 +201,13 @@ def initial_guess_vector(model: BookshelfModel, instance: Instance, guess: Guess
         if guess == "manual":
             return manual_guess(model, instance)
         if guess == "theta":
-            placement = np.vstack([instance.stored_poses, [0.0, instance.in_hand.height / 2, 0.0]])
-            return guess_from_placement(model, instance.sizes, placement, in_hand="UP")
+            upright = np.vstack([instance.stored_poses, [0.0, instance.in_hand.height / 2, 0.0]])
+            placement, mode = _in_hand_start(instance, upright)
+            return guess_from_placement(model, instance.sizes, placement, in_hand=mode)
         raise ValueError(f"unknown guess name {guess!r}; known: {GUESS_NAMES}")
     arr = np.asarray(guess, dtype=float)
     if arr.shape == (instance.n_books + 1, 3):
-        return guess_from_placement(model, instance.sizes, arr)
+        return guess_from_placement(model, instance.sizes, lay_down_tall_in_hand(instance, arr))
     if arr.ndim == 1:
         return guess_from_solution(model, arr)
     raise ValueError(
