@@ -1,4 +1,4 @@
-"""BookPlace-v0: insert one book into a shelf of N books, moving the others as little as possible."""
+"""BookPlace-v0 / -v1: insert one book into a shelf of N books, moving the others as little as possible."""
 
 from __future__ import annotations
 
@@ -176,6 +176,8 @@ class BookPlaceEnv(gym.Env):
     * ``action_mode``: ``"absolute"`` or ``"delta"`` (see Action Space).
     * ``delta_scale``: a ``DeltaScale`` (px, px, rad per action unit) for the delta mode; None is
       ``DeltaScale()``. Passing one with ``action_mode="absolute"`` is an error.
+    * ``tolerances``: the verifier's ``Tolerances``, or a preset's name (``"v0"``, ``"v1"``); None
+      is ``"v0"``. ``BookPlace-v1`` is this env with ``tolerances="v1"``.
 
     Vector envs: the default autoreset of ``gym.make_vec`` (next step) spends every other step on
     a reset that pays 0.0 and is not an episode. Use ``gym.make_vec("BookPlaceVec-v0", n,
@@ -184,6 +186,11 @@ class BookPlaceEnv(gym.Env):
     ``vectorization_mode="sync"`` or ``"async"`` to ``gym.make_vec("BookPlace-v0", ...)``.
 
     ## Version History
+    * v1: v0 with the verifier's ties settled (``Tolerances.v1()``, issue 14): a book within
+      ε_θ = 0.05 of upright or lying may move by what falling flat takes (δ + tilt·√(W² + H²)/2
+      + 0.5 px) instead of 3 px, and a lowest vertex may sit δ + 1e-3 px above the floor
+      (BENCHMARKS.md, "The verifier's ties (issue 14)"). Generator, physics, rewards and actions
+      are v0's.
     * v0: the paper's generator and settings, verify tolerances as in ``Tolerances()``; the
       sparse reward and absolute action are the defaults; the dense reward and the delta action
       are named options that leave the default behaviour unchanged.
@@ -195,7 +202,7 @@ class BookPlaceEnv(gym.Env):
         self,
         n_books: int = 3,
         generator_config: GeneratorConfig | None = None,
-        tolerances: Tolerances | None = None,
+        tolerances: Tolerances | str | None = None,
         render_mode: str | None = None,
         reward_mode: str = "sparse",
         action_mode: str = "absolute",
@@ -221,6 +228,12 @@ class BookPlaceEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.n_books = n_books
         self.generator_config = generator_config
+        if isinstance(tolerances, str):
+            tolerances = Tolerances.preset(tolerances)
+        elif tolerances is not None and not isinstance(tolerances, Tolerances):
+            raise TypeError(
+                f"tolerances must be a Tolerances, a preset name or None, got {type(tolerances).__name__}"
+            )
         self.tolerances = tolerances or Tolerances()
         self.render_mode = render_mode
         self.reward_mode = reward_mode

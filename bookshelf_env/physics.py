@@ -83,6 +83,10 @@ class RestStop:
     drift over the frames left (floor contact, and so ``on_floor``, cannot change). Otherwise the
     run goes on, to the full duration if need be; it never stops because a book passed a limit
     (books overshoot and come back).
+
+    ``displacement_limits`` gives each book its own displacement limit instead (``Tolerances`` of
+    BookPlace-v1 allow a book within ε of flat the motion of falling flat); empty: every book has
+    ``max_displacement_px``.
     """
 
     max_displacement_px: float  # the verdict's limits (verify's Tolerances)
@@ -92,8 +96,14 @@ class RestStop:
     margin_px: float = 0.05  # px from the displacement limit, at least
     margin_rad: float = 1e-3  # rad from the rotation limit, at least
     still_px: float = 1e-9  # px per frame: a book moving less is still, even if its motion grows
+    displacement_limits: tuple[float, ...] = ()  # px per book, in place of max_displacement_px
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "displacement_limits", tuple(float(v) for v in self.displacement_limits))
+        if not all(np.isfinite(v) and v >= 0 for v in self.displacement_limits):
+            raise ValueError(
+                f"RestStop.displacement_limits must be >= 0 and finite, got {self.displacement_limits!r}"
+            )
         for name in (
             "max_displacement_px",
             "max_rotation_rad",
@@ -363,7 +373,15 @@ def _run(world: ShelfWorld, frames: int, h: float, start: np.ndarray, stop: Rest
     weight = np.column_stack(
         [radius, ones, ones, cfg.frame_dt * ones, cfg.frame_dt * ones, cfg.frame_dt * radius]
     )
-    limits = np.array([stop.max_rotation_rad, stop.max_displacement_px])
+    if stop.displacement_limits and len(stop.displacement_limits) != len(radius):
+        raise ValueError(
+            f"RestStop.displacement_limits has {len(stop.displacement_limits)} entries, "
+            f"for {len(radius)} books"
+        )
+    limits = (
+        stop.max_rotation_rad,
+        np.array(stop.displacement_limits) if stop.displacement_limits else stop.max_displacement_px,
+    )
     recent = np.zeros((stop.rest_frames, len(radius), 3))  # pose changes of the last frames at rest
     previous = np.zeros_like(start)  # its velocity columns stay 0
     previous[:, :3] = start[:, :3]
@@ -400,20 +418,20 @@ def _clear_of_limits(
     start: np.ndarray,
     state: np.ndarray,
     radius: np.ndarray,
-    limits: np.ndarray,
+    limits: tuple[float, float | np.ndarray],
     rate: np.ndarray,
     frames_left: int,
     stop: RestStop,
 ) -> bool:
     """Whether every book is clear of each limit by the margins of :class:`RestStop`.
 
-    ``limits`` are (rotation, displacement); ``rate`` (B, 3) the largest pose changes per frame
-    (θ at the corners, x, y; px) over the last frames at rest. The limits use the fixed margins or
-    the drift at the rest threshold over the frames left, whichever is larger. Floor contact
-    (lowest point at or below the floor, exactly as pymunk's query decides it) uses each book's
-    own drift over the frames left, which bounds its lowest point's motion: a settled book sinks
-    slowly into the floor towards the collision slop, so a fixed margin there would rarely let a
-    run stop, and one would not be needed.
+    ``limits`` are (rotation, displacement: one for every book, or (B,)); ``rate`` (B, 3) the
+    largest pose changes per frame (θ at the corners, x, y; px) over the last frames at rest. The
+    limits use the fixed margins or the drift at the rest threshold over the frames left, whichever
+    is larger. Floor contact (lowest point at or below the floor, exactly as pymunk's query decides
+    it) uses each book's own drift over the frames left, which bounds its lowest point's motion: a
+    settled book sinks slowly into the floor towards the collision slop, so a fixed margin there
+    would rarely let a run stop, and one would not be needed.
     """
     margin_px = max(stop.margin_px, frames_left * stop.rest_px)
     margin_rad = np.maximum(stop.margin_rad, frames_left * stop.rest_px / radius)

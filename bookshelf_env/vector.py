@@ -1,30 +1,36 @@
 """Vector BookPlace envs that reset on the same step (every step is a whole episode).
 
 Gymnasium's default autoreset (next step) spends every other step of a one-step env on a reset
-that pays 0.0 and is not an episode. ``make_vec_env`` and the registered ``BookPlaceVec-v0``
-(``gym.make_vec("BookPlaceVec-v0", n, **env_kwargs)``) default to ``AutoresetMode.SAME_STEP``.
+that pays 0.0 and is not an episode. ``make_vec_env`` and the registered ``BookPlaceVec-v0`` and
+``BookPlaceVec-v1`` (``gym.make_vec("BookPlaceVec-v1", n, **env_kwargs)``) default to
+``AutoresetMode.SAME_STEP``.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import gymnasium as gym
 
 VECTORIZATION_MODES = ("sync", "async")
+ENV_IDS = ("BookPlace-v0", "BookPlace-v1")
 
 
 def make_vec_env(
     num_envs: int,
     vectorization_mode: str = "sync",
     autoreset_mode: gym.vector.AutoresetMode = gym.vector.AutoresetMode.SAME_STEP,
+    env_id: str = "BookPlace-v0",
     **env_kwargs: Any,
 ) -> gym.vector.VectorEnv:
-    """``num_envs`` copies of ``BookPlace-v0`` (built with ``env_kwargs``), same-step autoreset.
+    """``num_envs`` copies of ``env_id`` (built with ``env_kwargs``), same-step autoreset.
 
     Raises:
-        ValueError: ``num_envs`` is not a positive int, or an unknown vectorization mode.
+        ValueError: ``num_envs`` is not a positive int, an unknown vectorization mode or env id.
     """
+    if env_id not in ENV_IDS:
+        raise ValueError(f"env_id must be one of {ENV_IDS}, got {env_id!r}")
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
     if vectorization_mode not in VECTORIZATION_MODES:
@@ -32,9 +38,13 @@ def make_vec_env(
             f"vectorization_mode must be one of {VECTORIZATION_MODES}, got {vectorization_mode!r}"
         )
     return gym.make_vec(
-        "BookPlace-v0",
+        env_id,
         num_envs=num_envs,
         vectorization_mode=vectorization_mode,
         vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode(autoreset_mode)},
         **env_kwargs,
     )
+
+
+# BookPlaceVec-v1's vector entry point: make_vec_env of BookPlace-v1.
+make_vec_env_v1 = functools.partial(make_vec_env, env_id="BookPlace-v1")

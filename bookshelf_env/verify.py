@@ -10,6 +10,12 @@ book in hand. It succeeds when it is
 
 Solvers never decide success; their own claim is reported beside this verdict.
 
+Each env version fixes its tolerances (``TOLERANCE_PRESETS``): ``BookPlace-v0`` judges with
+``Tolerances()``, ``BookPlace-v1`` with ``Tolerances.v1()``, which settles the v0 check's two ties
+with the model's own tolerances (BENCHMARKS.md, "The verifier's ties (issue 14)"): a book within
+ε_θ of upright or lying may also move by what falling flat takes, δ + tilt·√(W² + H²)/2 + 0.5 px,
+and a lowest vertex may sit 1e-3 px above δ (the MPCC puts optimal points at δ + 2e-4).
+
 Two shortcuts, with vectorised geometry and a tight step loop, make ``verify`` two to three times
 faster without changing any ``success`` (measured against the full run by
 ``benchmarks/verify_speed.py``, tested in ``tests/test_fast_verify.py``):
@@ -31,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from bookshelf_env.geometry import vertices
+from bookshelf_env.geometry import vertices, wrap_angle
 from bookshelf_env.instance import Instance
 from bookshelf_env.physics import PhysicsConfig, RestStop, StabilityReport, stability_report
 
@@ -72,8 +78,16 @@ class Tolerances:
     # End the stability test once the scene is at rest away from every limit (physics.RestStop);
     # False simulates all of settle_time (the reference the early stop is tested against).
     early_stop: bool = True
+    # The settling allowance (BookPlace-v1; None: off, as in v0). A book whose tilt from upright or
+    # lying has sin ≤ flat_sin may move its centre by max(max_displacement_px, floor_gap_px +
+    # tilt·√(W² + H²)/2 + settling_margin_px): a drop of δ, then falling flat about its lowest corner
+    # (the margin: the 1 px corner rounding and pymunk's contact slop). Leaning books keep the limit.
+    flat_sin: float | None = None
+    settling_margin_px: float = 0.5
 
     def __post_init__(self) -> None:
+        if self.flat_sin is not None and not (np.isfinite(self.flat_sin) and 0 <= self.flat_sin < 1):
+            raise ValueError(f"Tolerances.flat_sin must be None or in [0, 1), got {self.flat_sin!r}")
         for name in (
             "overlap_px",
             "outside_px",
@@ -81,6 +95,7 @@ class Tolerances:
             "max_displacement_px",
             "max_rotation_rad",
             "settle_time",
+            "settling_margin_px",
         ):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
@@ -89,6 +104,37 @@ class Tolerances:
             raise ValueError(f"Tolerances.upright_cos must be in [-1, 1], got {self.upright_cos!r}")
         if not isinstance(self.early_stop, bool):
             raise ValueError(f"Tolerances.early_stop must be True or False, got {self.early_stop!r}")
+
+    @classmethod
+    def v1(cls) -> Tolerances:
+        """BookPlace-v1's tolerances: v0's, with the settling allowance for books within ε_θ = 0.05
+        (plus 1e-3 of solver tolerance) of flat and a floor gap of δ + 1e-3 px."""
+        return cls(floor_gap_px=1.5 + 1e-3, flat_sin=0.05 + 1e-3)
+
+    @classmethod
+    def preset(cls, name: str) -> Tolerances:
+        """The tolerances of an env version by name: ``"v0"`` or ``"v1"``."""
+        if name not in TOLERANCE_PRESETS:
+            raise ValueError(f"unknown tolerance preset {name!r}; known: {sorted(TOLERANCE_PRESETS)}")
+        return TOLERANCE_PRESETS[name]
+
+    def displacement_limits(self, sizes: np.ndarray, placement: np.ndarray) -> np.ndarray | None:
+        """(B,) each book's centre-motion limit, px, or None when every book has max_displacement_px."""
+        if self.flat_sin is None:
+            return None
+        sizes = np.asarray(sizes, dtype=float)
+        angle = np.abs(wrap_angle(np.asarray(placement, dtype=float)[:, 2]))  # [0, π/2]
+        tilt = np.minimum(angle, np.pi / 2 - angle)  # from upright or lying
+        fall = np.hypot(sizes[:, 0], sizes[:, 1]) / 2 * tilt
+        allowance = self.floor_gap_px + fall + self.settling_margin_px
+        return np.where(
+            np.sin(tilt) <= self.flat_sin,
+            np.maximum(self.max_displacement_px, allowance),
+            self.max_displacement_px,
+        )
+
+
+TOLERANCE_PRESETS: dict[str, Tolerances] = {"v0": Tolerances(), "v1": Tolerances.v1()}
 
 
 @dataclass(frozen=True)
@@ -221,10 +267,13 @@ def _pair_depths(verts: np.ndarray, first: np.ndarray, second: np.ndarray) -> np
     return np.minimum(overlap[first, first, second], overlap[second, first, second])
 
 
-def _stability_violations(report: StabilityReport, tol: Tolerances) -> list[Violation]:
+def _stability_violations(
+    report: StabilityReport, tol: Tolerances, limits: np.ndarray | None = None
+) -> list[Violation]:
+    """The motion violations of a stability report; ``limits``: per-book displacement limits, px."""
     found: list[Violation] = []
     for i, (d, r, on) in enumerate(zip(report.displacement, report.rotation, report.on_floor, strict=True)):
-        if d > tol.max_displacement_px:
+        if d > (tol.max_displacement_px if limits is None else limits[i]):
             found.append(Violation("moved_by_physics", (i,), float(d)))
         if r > tol.max_rotation_rad:
             found.append(Violation("turned_by_physics", (i,), float(r)))
@@ -262,9 +311,15 @@ def verify(
     feasible = not violations
     report, stable = None, False
     if (feasible or physics == "always") and np.abs(arr[:, :2]).max() <= _SIMULATION_LIMIT_PX:
-        stop = RestStop(tol.max_displacement_px, tol.max_rotation_rad) if tol.early_stop else None
+        limits = tol.displacement_limits(instance.sizes, arr)
+        per_book = () if limits is None else tuple(limits.tolist())
+        stop = (
+            RestStop(tol.max_displacement_px, tol.max_rotation_rad, displacement_limits=per_book)
+            if tol.early_stop
+            else None
+        )
         report = stability_report(instance.shelf, instance.sizes, arr, tol.physics, tol.settle_time, stop)
-        motion = _stability_violations(report, tol)
+        motion = _stability_violations(report, tol, limits)
         violations.extend(motion)
         stable = not motion
     with np.errstate(over="ignore", invalid="ignore"):

@@ -14,17 +14,22 @@ from bookshelf_env.env import FAILURE_REWARD, action_to_placement
 from solvers.constructive import constructive_placement
 
 
-def test_gymnasium_check_env_passes_without_warnings():
+@pytest.mark.parametrize("env_id", ["BookPlace-v0", "BookPlace-v1"])
+def test_gymnasium_check_env_passes_without_warnings(env_id):
+    # made outside the strict block: with v1 registered, gym.make warns that v0 is "out of date"
+    # (bookshelf_env silences that notice under the default filters; v0 stays supported)
+    env = gym.make(env_id, render_mode="rgb_array").unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(gym.make("BookPlace-v0", render_mode="rgb_array").unwrapped)
+        check_env(env)
 
 
 def test_stable_baselines3_check_env_passes_without_warnings():
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make("BookPlace-v0")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        sb3_checker.check_env(gym.make("BookPlace-v0"), warn=True)
+        sb3_checker.check_env(env, warn=True)
 
 
 def test_the_env_is_reachable_by_module_path():

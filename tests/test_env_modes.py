@@ -19,18 +19,19 @@ MODES = [(r, a) for r in ("sparse", "dense") for a in ("absolute", "delta")]
 
 @pytest.mark.parametrize(("reward_mode", "action_mode"), MODES)
 def test_every_mode_passes_gymnasium_check_env_without_warnings(reward_mode, action_mode):
+    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)  # see test_env.py
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)
         check_env(env.unwrapped)
 
 
 @pytest.mark.parametrize(("reward_mode", "action_mode"), MODES)
 def test_every_mode_passes_stable_baselines3_check_env_without_warnings(reward_mode, action_mode):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)  # see test_env.py
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        sb3_checker.check_env(gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode))
+        sb3_checker.check_env(env)
 
 
 @pytest.mark.parametrize(("reward_mode", "action_mode"), MODES)
