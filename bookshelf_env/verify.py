@@ -13,7 +13,7 @@ Solvers never decide success; their own claim is reported beside this verdict.
 Each env version fixes its tolerances (``TOLERANCE_PRESETS``): ``BookPlace-v0`` judges with
 ``Tolerances()``, ``BookPlace-v1`` with ``Tolerances.v1()``, which settles the v0 check's two ties
 with the model's own tolerances (BENCHMARKS.md, "The verifier's ties (issue 14)"): a book within
-ε_θ of upright or lying may also move by what falling flat takes, δ + tilt·√(W² + H²)/2 + 0.5 px,
+ε_θ of upright or lying may also move by what falling flat takes, δ + tilt·√(W² + H²)/2 + 1 px,
 and a lowest vertex may sit 1e-3 px above δ (the MPCC puts optimal points at δ + 2e-4).
 
 Two shortcuts, with vectorised geometry and a tight step loop, make ``verify`` two to three times
@@ -80,10 +80,11 @@ class Tolerances:
     early_stop: bool = True
     # The settling allowance (BookPlace-v1; None: off, as in v0). A book whose tilt from upright or
     # lying has sin ≤ flat_sin may move its centre by max(max_displacement_px, floor_gap_px +
-    # tilt·√(W² + H²)/2 + settling_margin_px): a drop of δ, then falling flat about its lowest corner
-    # (the margin: the 1 px corner rounding and pymunk's contact slop). Leaning books keep the limit.
+    # tilt·√(W² + H²)/2 + settling_margin_px): a drop of δ, then falling flat about its lowest corner.
+    # The margin covers the rounded corners, pymunk's slop and a slide on landing (0.72 px needed on
+    # the evidence; no margin up to 6 px changes another verdict there). Leaning books keep the limit.
     flat_sin: float | None = None
-    settling_margin_px: float = 0.5
+    settling_margin_px: float = 1.0
 
     def __post_init__(self) -> None:
         if self.flat_sin is not None and not (np.isfinite(self.flat_sin) and 0 <= self.flat_sin < 1):

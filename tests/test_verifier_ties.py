@@ -64,10 +64,10 @@ def test_v1_limits_only_books_near_flat_by_their_own_tilt():
     poses = np.array([[0, 0, 0.0425], [0, 0, -0.547], [0, 0, 0.0], [0, 0, np.pi / 2 - 0.03]])
     limits = Tolerances.v1().displacement_limits(sizes, poses)
     half_diagonal = np.hypot(18, 87) / 2
-    assert limits[0] == pytest.approx(1.501 + 0.0425 * half_diagonal + 0.5)  # upright, tilted
+    assert limits[0] == pytest.approx(1.501 + 0.0425 * half_diagonal + 1.0)  # upright, tilted
     assert limits[1] == 3.0  # leaning: the v0 limit
-    assert limits[2] == 3.0  # exactly upright: falling flat moves it no more than δ + 0.5 < 3
-    assert limits[3] == pytest.approx(1.501 + 0.03 * np.hypot(30, 60) / 2 + 0.5)  # lying, tilted
+    assert limits[2] == 3.0  # exactly upright: falling flat moves it no more than δ + 1 < 3
+    assert limits[3] == pytest.approx(1.501 + 0.03 * np.hypot(30, 60) / 2 + 1.0)  # lying, tilted
 
 
 def test_a_tilted_upright_book_falling_flat_is_a_v0_failure_and_a_v1_success():
