@@ -1,5 +1,8 @@
 """The constructive baseline: a placement built by rule, with no optimisation.
 
+An in-hand book taller than the shelf lies down (θ = π/2) in both steps; one that fits neither way,
+or books wider than the shelf, give found=False.
+
 1. Gap: leave every stored book where it is and stand the book in hand upright in the free gap
    (between the stored books' horizontal extents, or between a book and a wall) that fits it,
    choosing the widest such gap and centring the book in it. Cost 0.
