@@ -188,8 +188,8 @@ class BookPlaceEnv(gym.Env):
     ## Version History
     * v1: v0 with the verifier's ties settled (``Tolerances.v1()``, issue 14): a book within
       ε_θ = 0.05 of upright or lying may move by what falling flat takes (δ + tilt·√(W² + H²)/2
-      + 1 px) instead of 3 px, and a lowest vertex may sit δ + 1e-3 px above the floor. Of 1803
-      verdicts measured (solver placements and before-scenes) it changes 7, all fail → pass ties
+      + 1 px) instead of 3 px, and a lowest vertex may sit δ + 1e-3 px above the floor. Of 2582
+      verdicts measured (solver placements and before-scenes) it changes 15, all fail → pass ties
       (BENCHMARKS.md, "The verifier's ties (issue 14)"). Generator, physics, rewards and actions
       are v0's.
     * v0: the paper's generator and settings, verify tolerances as in ``Tolerances()``; the

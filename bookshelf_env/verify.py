@@ -81,8 +81,9 @@ class Tolerances:
     # The settling allowance (BookPlace-v1; None: off, as in v0). A book whose tilt from upright or
     # lying has sin ≤ flat_sin may move its centre by max(max_displacement_px, floor_gap_px +
     # tilt·√(W² + H²)/2 + settling_margin_px): a drop of δ, then falling flat about its lowest corner.
-    # The margin covers the rounded corners, pymunk's slop and a slide on landing (0.72 px needed on
-    # the evidence; no margin up to 6 px changes another verdict there). Leaning books keep the limit.
+    # The margin covers the rounded corners, pymunk's slop and a slide on landing: 1 px is the
+    # smallest robust one measured (0.72 px needed; from 2 px two 5.4–5.6 px slides would pass).
+    # Leaning books keep the limit.
     flat_sin: float | None = None
     settling_margin_px: float = 1.0
 
