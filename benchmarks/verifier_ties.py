@@ -49,6 +49,7 @@ FLAT_SIN = 0.05 + 1e-3  # flat: sin(tilt) within ε_θ and a solver tolerance (M
 DELTA_PX = 1.5
 MARGIN_PX = 1.0
 MARGIN_SWEEP = (0.5, 1.0, 2.0, 4.0, 6.0)
+PERTURBATIONS = ("fine", "friction x0.8", "friction x1.2", "3 s")
 LIMIT_PX, LIMIT_RAD = 3.0, 0.1
 STILL_PX = 0.1  # motion between 1 s and 3 s beyond this: still moving
 FLOOR_SLACK_PX = 1e-3
@@ -315,6 +316,28 @@ def main() -> None:
             if "margin_sweep" in j and not j["v0"] and j["margin_sweep"][m][0]
         ]
         print(f"| {m:g} | {len(flips)} | {sum(r for _, r in flips)} |")
+    print("\nVerdicts that flip in a perturbed world (of the scenes whose geometry passes): the ties left")
+    print("\n| rule | scenes | fine steps or 3 s | friction × 1.2 | friction × 0.8 | any |")
+    print("|---|---|---|---|---|---|")
+    for name, key, verdict_key, geometry_key in (
+        ("v0", "floor+1e-3", "v0", "geometry"),
+        ("v1 (its motion rule: limit-tilt)", "limit-tilt", "v1", "geometry_slack"),
+    ):
+        counts = Counter()
+        for j in judged:
+            if not j[geometry_key] or "perturbed_fail" not in j:
+                continue
+            fails = set(j["perturbed_fail"][key])
+            flips = fails if j[verdict_key] else set(PERTURBATIONS) - fails
+            counts["scenes"] += 1
+            counts["engine"] += bool(flips & {"fine", "3 s"})
+            counts["x1.2"] += "friction x1.2" in flips
+            counts["x0.8"] += "friction x0.8" in flips
+            counts["any"] += bool(flips)
+        print(
+            f"| {name} | {counts['scenes']} | {counts['engine']} | {counts['x1.2']} | {counts['x0.8']} | "
+            f"{counts['any']} |"
+        )
     gaps = sorted(
         j["min_floor_gap"] for j in judged if DELTA_PX - 1e-3 < j["min_floor_gap"] <= DELTA_PX + 0.01
     )
