@@ -8,6 +8,13 @@ best validation loss (early stopping, patience 10). Seeded; CPU. Online, ``propo
 binary vectors of the top-k classes. Inference is a plain numpy forward pass on float32 copies of
 the weights (a single query is too small for torch's dispatch to pay off).
 
+What a class proposes (``propose_from``): ``"first"``, its first training vector (the CoCo code's);
+``"nearest"``, the class's own training rows nearest the query in standardised Θ (``per_class``
+distinct ones per class, class by class in score order), a class-conditional nearest neighbour:
+the classifier picks the strategy it can learn (e.g. the 18 mode bits, 26–70 classes), the
+nearest rows of that class supply the bits the class does not fix (θ and a sections). The
+proposal settings do not change the network: they are not part of a checkpoint's fingerprint.
+
 The paper's 10 000-unit layer makes inference cost ≈ 10 000 × (n_strategies + 17) multiply-adds:
 with thousands of strategies that is several ms on one core. ``hidden=1000`` (evaluate.py's
 ``coco_miqp_small``) is the named faster option, measured side by side in BENCHMARKS.md.
@@ -20,7 +27,7 @@ from __future__ import annotations
 import copy
 import os
 import pickle
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +46,8 @@ from learners.base import (
 )
 
 STRATEGIES = ("all", "modes_theta_a", "modes")
+PROPOSE_FROM = ("first", "nearest")
+PROPOSAL_FIELDS = frozenset(("propose_from", "per_class", "distinct_by", "keep_x"))  # not training settings
 
 
 def strategy_width(strategy: str, n_books: int, n_bits: int) -> int:
@@ -82,11 +91,31 @@ class CoCoConfig:
     # modes and the θ and a sections, 66 bits for N = 3: what a pinned QP with free vertex cells
     # reads) or "modes" (18 bits). A class proposes the first training vector that has it.
     strategy: str = "all"
+    # what a class proposes: "first" (its first training vector, the CoCo code's) or "nearest" (its
+    # training rows nearest the query in standardised Θ, per_class of them, class by class); members
+    # count as distinct when they differ in the bits of the distinct_by grouping (a STRATEGIES name:
+    # "modes_theta_a" counts rows that differ only in the vertex cells once)
+    propose_from: str = "first"
+    per_class: int = 1
+    distinct_by: str = "all"
+    # "nearest" only: also keep every training row's continuous solution x (``member_x_``), for a
+    # policy that re-solves from the proposed members' stored solutions as well as from their bits
+    keep_x: bool = False
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
             raise ValueError(f"CoCoConfig.strategy must be one of {STRATEGIES}, got {self.strategy!r}")
-        for name in ("hidden", "batch_size", "epochs", "patience", "threads"):
+        if self.propose_from not in PROPOSE_FROM:
+            raise ValueError(
+                f"CoCoConfig.propose_from must be one of {PROPOSE_FROM}, got {self.propose_from!r}"
+            )
+        if self.distinct_by not in STRATEGIES:
+            raise ValueError(f"CoCoConfig.distinct_by must be one of {STRATEGIES}, got {self.distinct_by!r}")
+        if self.keep_x and self.propose_from != "nearest":
+            raise ValueError(
+                "CoCoConfig.keep_x needs propose_from='nearest' (the stored x belong to members)"
+            )
+        for name in ("hidden", "batch_size", "epochs", "patience", "threads", "per_class"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"CoCoConfig.{name} must be an int >= 1, got {value!r}")
@@ -105,7 +134,8 @@ def _fingerprint(theta: np.ndarray, labels: np.ndarray, config: CoCoConfig) -> s
     h = hashlib.sha256()
     for a in (np.ascontiguousarray(theta, dtype=np.float64), np.ascontiguousarray(labels, dtype=np.int64)):
         h.update(a.tobytes())
-    h.update(repr(sorted(asdict(config).items())).encode())
+    training = {k: v for k, v in asdict(config).items() if k not in PROPOSAL_FIELDS}
+    h.update(repr(sorted(training.items())).encode())
     h.update(b"adam-fused")  # the optimizer kernel: its state is what a checkpoint resumes
     return h.hexdigest()
 
@@ -167,6 +197,11 @@ class CoCoProposer:
         self.net_ = None
         self.history_: list[dict[str, float]] = []
         self.data_size_ = 0
+        # propose_from="nearest": every training row's standardised Θ, class and binary vector
+        self.member_features_: np.ndarray | None = None
+        self.member_labels_: np.ndarray | None = None
+        self.member_bits_: np.ndarray | None = None
+        self.member_x_: np.ndarray | None = None  # keep_x: every training row's continuous solution
 
     def fit(
         self,
@@ -187,18 +222,8 @@ class CoCoProposer:
         """
         torch = _torch()
         cfg = self.config
-        theta, binaries = training_arrays(data, "binaries")
-        bits = np.rint(binaries).astype(np.int8)
-        width = strategy_width(cfg.strategy, n_books_from_theta(theta.shape[1]), bits.shape[1])
-        _, first, labels = np.unique(bits[:, :width], axis=0, return_index=True, return_inverse=True)
-        labels = labels.ravel()
-        strategies = bits[first]  # each class's first training vector (the whole vector, all groups)
-        self.strategies_ = strategies
-        self.data_size_ = len(theta)
-        self.mean_ = theta.mean(axis=0)
-        std = theta.std(axis=0)
-        self.std_ = np.where(std > 1e-9, std, 1.0)
-        features = (theta - self.mean_) / self.std_
+        theta, bits, labels, features = self._prepare(data)
+        strategies = self.strategies_
 
         torch.set_num_threads(cfg.threads)
         gen = torch.Generator().manual_seed(cfg.seed)
@@ -284,6 +309,66 @@ class CoCoProposer:
         self._cache_weights()
         return self
 
+    def _prepare(self, data: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Classes, standardisation and (``"nearest"``) members from the training data: sets
+        ``strategies_``, ``mean_``, ``std_``, ``data_size_``; returns Θ, bits, labels, features."""
+        theta, binaries = training_arrays(data, "binaries")
+        bits = np.rint(binaries).astype(np.int8)
+        width = strategy_width(self.config.strategy, n_books_from_theta(theta.shape[1]), bits.shape[1])
+        _, first, labels = np.unique(bits[:, :width], axis=0, return_index=True, return_inverse=True)
+        labels = labels.ravel()
+        self.strategies_ = bits[first]  # each class's first training vector (the whole vector, all groups)
+        self.data_size_ = len(theta)
+        self.mean_ = theta.mean(axis=0)
+        std = theta.std(axis=0)
+        self.std_ = np.where(std > 1e-9, std, 1.0)
+        features = (theta - self.mean_) / self.std_
+        self._set_members(
+            features, labels, bits, training_arrays(data, "x")[1] if self.config.keep_x else None
+        )
+        return theta, bits, labels, features
+
+    def with_proposal(self, data: Any, **settings: Any) -> CoCoProposer:
+        """The same network with other proposal settings (:data:`PROPOSAL_FIELDS`, which training
+        does not read), its members taken from ``data``, which must be the data it was trained on
+        (the same classes and standardisation), so the result equals a fit with those settings.
+
+        Raises:
+            ValueError: a setting that is not a proposal setting, or other training data.
+        """
+        self._check_fitted()
+        if set(settings) - PROPOSAL_FIELDS:
+            raise ValueError(f"with_proposal takes proposal settings only ({sorted(PROPOSAL_FIELDS)})")
+        other = CoCoProposer(replace(self.config, **settings))
+        other._prepare(data)
+        if not (
+            other.strategies_.shape == self.strategies_.shape
+            and np.array_equal(other.strategies_, self.strategies_)
+            and np.array_equal(other.mean_, self.mean_)
+            and np.array_equal(other.std_, self.std_)
+        ):
+            raise ValueError("with_proposal needs the data this CoCo learner was trained on")
+        other.net_, other.history_ = self.net_, list(self.history_)
+        other._cache_weights()
+        return other
+
+    def _set_members(
+        self, features: np.ndarray, labels: np.ndarray, bits: np.ndarray, x: np.ndarray | None = None
+    ) -> None:
+        """Keep the training rows a ``"nearest"`` proposal picks from (nothing for ``"first"``)."""
+        if self.config.propose_from != "nearest":
+            self.member_features_ = self.member_labels_ = self.member_bits_ = self.member_x_ = None
+            return
+        self.member_x_ = None if x is None else np.asarray(x, dtype=np.float64)
+        self.member_features_ = np.ascontiguousarray(features, dtype=np.float64)
+        self.member_labels_ = np.asarray(labels, dtype=np.int64)
+        self.member_bits_ = np.asarray(bits, dtype=np.int8)
+        n_books = n_books_from_theta(features.shape[1])
+        self._distinct_width = strategy_width(self.config.distinct_by, n_books, self.member_bits_.shape[1])
+        order = np.argsort(self.member_labels_, kind="stable")
+        bounds = np.searchsorted(self.member_labels_[order], np.arange(len(self.strategies_) + 1))
+        self._class_rows = [order[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
     def _cache_weights(self) -> None:
         first, last = self.net_[0], self.net_[3]
         self._w1 = np.ascontiguousarray(first.weight.detach().numpy().T, dtype=np.float32)
@@ -303,10 +388,50 @@ class CoCoProposer:
         return hidden @ self._w2 + self._b2
 
     def propose(self, theta: np.ndarray, k: int) -> list[np.ndarray]:
-        """Binary vectors of the k highest-scoring strategies, best first."""
+        """Binary vectors of the k highest-scoring strategies, best first (``propose_from="nearest"``:
+        each class's ``per_class`` members nearest Θ, class by class; fewer than k when the classes
+        run out of distinct members)."""
         if not isinstance(k, int | np.integer) or k < 1:
             raise ValueError(f"k must be an int >= 1, got {k!r}")
-        return [self.strategies_[i].copy() for i in smallest_k(-self.scores(theta), k)]
+        if self.config.propose_from == "first":
+            return [self.strategies_[i].copy() for i in smallest_k(-self.scores(theta), k)]
+        return [self.member_bits_[row].copy() for row in self.propose_rows(theta, k)]
+
+    def propose_rows(self, theta: np.ndarray, k: int) -> list[int]:
+        """``propose_from="nearest"``: the training rows whose vectors :meth:`propose` returns, in order
+        (their stored solutions are ``member_x_[rows]`` with ``keep_x``)."""
+        if self.config.propose_from != "nearest":
+            raise ValueError("propose_rows needs CoCoConfig(propose_from='nearest')")
+        if not isinstance(k, int | np.integer) or k < 1:
+            raise ValueError(f"k must be an int >= 1, got {k!r}")
+        scores = self.scores(theta)
+        diff = self.member_features_ - (np.asarray(theta, dtype=float) - self.mean_) / self.std_
+        dist = np.einsum("ij,ij->i", diff, diff)
+        out: list[int] = []
+        seen: set[bytes] = set()
+        for cls in np.argsort(-scores, kind="stable"):
+            taken = 0
+            for row in self._nearest_members(cls, dist, seen):
+                out.append(int(row))
+                taken += 1
+                if taken == self.config.per_class or len(out) == k:
+                    break
+            if len(out) == k:
+                break
+        return out
+
+    def _nearest_members(self, cls: int, dist: np.ndarray, seen: set[bytes]):
+        """Class ``cls``'s rows nearest first (by ``dist``), each new at the distinct_by width (added to
+        ``seen`` as it is yielded)."""
+        rows = self._class_rows[cls]
+        done, ask = 0, min(len(rows), 2 * self.config.per_class)
+        while done < len(rows):
+            for row in rows[smallest_k(dist[rows], ask)][done:]:
+                key = self.member_bits_[row, : self._distinct_width].tobytes()
+                if key not in seen:
+                    seen.add(key)
+                    yield row
+            done, ask = ask, min(len(rows), 2 * ask)
 
     @property
     def n_strategies(self) -> int:
@@ -335,6 +460,14 @@ class CoCoProposer:
             state={"history": self.history_},
         )
         arrays = {"strategies": self.strategies_, "mean": self.mean_, "std": self.std_}
+        if self.config.propose_from == "nearest":
+            arrays.update(
+                member_features=self.member_features_,
+                member_labels=self.member_labels_,
+                member_bits=self.member_bits_,
+            )
+            if self.member_x_ is not None:
+                arrays["member_x"] = self.member_x_
         arrays.update({f"net.{k}": v.numpy() for k, v in self.net_.state_dict().items()})
         save_artifact(path, meta, arrays)
 
@@ -346,6 +479,9 @@ class CoCoProposer:
         proposer = cls(config_from(CoCoConfig, meta.settings, path))
         proposer.strategies_ = arrays["strategies"]
         proposer.mean_, proposer.std_ = arrays["mean"], arrays["std"]
+        if proposer.config.propose_from == "nearest":
+            members = [arrays[f"member_{name}"] for name in ("features", "labels", "bits")]
+            proposer._set_members(*members, arrays["member_x"] if proposer.config.keep_x else None)
         net = _network(
             len(proposer.mean_), proposer.config.hidden, len(proposer.strategies_), proposer.config.dropout
         )

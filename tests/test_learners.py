@@ -184,3 +184,88 @@ def test_coco_strategies_can_group_the_bits_by_their_leading_groups():
     assert len({tuple(p[:18]) for p in proposed}) == 3 and all(p.shape == (130,) for p in proposed)
     with pytest.raises(ValueError, match="strategy"):
         CoCoConfig(strategy="cells")
+
+
+def test_coco_nearest_proposes_each_classs_members_nearest_the_query(tmp_path):
+    """propose_from="nearest": classes in score order, each its per_class rows nearest Θ (standardised),
+    rows equal at the distinct_by width counted once; saved and loaded with the artifact."""
+    pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    rng = np.random.default_rng(1)
+    theta = rng.normal(size=(60, 17)) * 5.0
+    bits = rng.integers(0, 2, size=(60, 130)).astype(np.int8)
+    bits[:, :18] = bits[rng.integers(0, 4, size=60), :18]  # four mode classes
+    bits[1] = bits[0]
+    bits[1, 66:] = 1 - bits[0, 66:]  # row 1: row 0's modes, θ and a, other vertex cells
+    theta[1] = theta[0] + 1e-3
+    config = CoCoConfig(
+        hidden=8,
+        epochs=2,
+        strategy="modes",
+        propose_from="nearest",
+        per_class=2,
+        distinct_by="modes_theta_a",
+        keep_x=True,
+    )
+    x = rng.normal(size=(60, 30))
+    coco = CoCoProposer(config).fit(ArrayData(theta, x=x, binaries=bits))
+    query = theta[0] + 0.01
+    features = (theta - coco.mean_) / coco.std_
+    dist = np.sum((features - (query - coco.mean_) / coco.std_) ** 2, axis=1)
+    expected = []
+    for cls in np.argsort(-coco.scores(query), kind="stable"):
+        rows = [
+            r for r in np.argsort(dist, kind="stable") if (bits[r, :18] == coco.strategies_[cls, :18]).all()
+        ]
+        if 0 in rows:  # row 1 is nearer; row 0, equal to it in the 66 pinned bits, never comes
+            assert rows.index(1) < rows.index(0)
+        expected += [r for r in rows if r != 0][:2]
+    proposed = coco.propose(query, 8)
+    assert len(proposed) == 8
+    for got, row in zip(proposed, expected, strict=True):
+        np.testing.assert_array_equal(got, bits[row])
+    assert coco.propose_rows(query, 8) == expected  # the rows behind the vectors: their stored x
+    np.testing.assert_array_equal(coco.member_x_, x)
+    assert len(coco.propose(query, 100)) == 4 * 2  # per_class from each of the four classes, no more
+    coco.save(tmp_path / "coco")
+    again = CoCoProposer.load(tmp_path / "coco")
+    for got, want in zip(again.propose(query, 8), proposed, strict=True):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(again.member_x_, x)
+    first = CoCoProposer(CoCoConfig(hidden=8, epochs=2, strategy="modes")).fit(
+        ArrayData(theta, binaries=bits)
+    )
+    assert len(first.propose(query, 100)) == 4  # "first": one vector per class
+    with pytest.raises(ValueError, match="propose_from"):
+        CoCoConfig(propose_from="random")
+    with pytest.raises(ValueError, match="per_class"):
+        CoCoConfig(per_class=0)
+    with pytest.raises(ValueError, match="keep_x"):
+        CoCoConfig(keep_x=True)  # stored solutions belong to "nearest" members
+    with pytest.raises(ValueError, match="propose_rows"):
+        first.propose_rows(query, 3)
+
+
+def test_coco_with_proposal_equals_a_fit_with_those_settings():
+    """Proposal settings do not change training: the same network, members from the same data."""
+    pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer
+
+    data = _toy(n=40, seed=4)
+    bits = data.binaries.copy()
+    bits[:, :18] = bits[np.arange(40) % 3, :18]
+    data = ArrayData(data.theta, x=data.x, binaries=bits)
+    base = CoCoConfig(hidden=16, epochs=3, strategy="modes")
+    first = CoCoProposer(base).fit(data)
+    nearest = dict(propose_from="nearest", distinct_by="modes_theta_a", keep_x=True)
+    fitted = CoCoProposer(CoCoConfig(**{**base.__dict__, **nearest})).fit(data)
+    adopted = first.with_proposal(data, **nearest)
+    assert adopted.config == fitted.config
+    for q in data.theta[:5] + 0.3:
+        np.testing.assert_array_equal(adopted.scores(q), fitted.scores(q))
+        assert adopted.propose_rows(q, 3) == fitted.propose_rows(q, 3)
+    with pytest.raises(ValueError, match="proposal settings only"):
+        first.with_proposal(data, hidden=8)
+    with pytest.raises(ValueError, match="trained on"):
+        first.with_proposal(_toy(n=40, seed=5), **nearest)
