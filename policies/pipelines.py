@@ -19,8 +19,10 @@ strategy (:data:`MPCC_STRATEGIES`, selectable per method with ``mpcc_strategy=``
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
+
+import numpy as np
 
 from bookshelf_env.generator import shelf_for
 from bookshelf_env.instance import Instance
@@ -409,7 +411,7 @@ def miqp_exact(
     fallback: bool = True,
 ) -> SolverPolicy:
     """A binary-vector learner's top k → pinned QP (``pinned`` groups; the vertex cells free) →
-    exact re-solve from its point (knn_miqp_exact, coco_miqp_exact: the paper's route, repaired).
+    exact re-solve from its point (knn_miqp_exact: the paper's route, repaired).
 
     Top 20 rather than the paper's 10 (more candidates cost time only where the first ones fail);
     the first ``rank_first`` verified cheapest first; then an MPCC from the constructive placement
@@ -439,10 +441,112 @@ def miqp_full_exact(
     return SolverPolicy(Chained(started, _exact()), guess="manual", shelf=shelf_for(n_books))
 
 
+@dataclass(frozen=True)
+class StoredSolution:
+    """A training row's stored continuous solution x, proposed beside binary vectors (re-solved exactly)."""
+
+    x: np.ndarray
+
+
+class BitsOrSolution:
+    """A candidate by its kind: a binary vector to ``bits`` (pinned QP → exact re-solve), a
+    :class:`StoredSolution` to ``solution`` (the exact re-solve from its x)."""
+
+    def __init__(self, bits: Any, solution: Any) -> None:
+        self.bits, self.solution = bits, solution
+
+    def solve(self, instance: Instance, guess: Any, trial: int = 1) -> SolveResult:
+        if isinstance(guess, StoredSolution):
+            return self.solution.solve(instance, guess.x, trial=trial)
+        return self.bits.solve(instance, guess, trial=trial)
+
+
+class MembersWithSolutions:
+    """CoCo's proposed training rows (``propose_from="nearest"``, ``keep_x``) as mixed candidates: the
+    binary vectors of the first ``head_bits`` rows, the stored solutions of the first ``n_solutions``,
+    then the binary vectors of the rest; ``k`` candidates in all."""
+
+    def __init__(self, coco: Any, head_bits: int = 3, n_solutions: int = 5) -> None:
+        if getattr(coco, "member_x_", None) is None:
+            raise ValueError(
+                "MembersWithSolutions needs a fitted CoCo learner with CoCoConfig(propose_from='nearest', "
+                "keep_x=True): it proposes its members' stored solutions"
+            )
+        if not (
+            isinstance(head_bits, int)
+            and isinstance(n_solutions, int)
+            and head_bits >= 0
+            and n_solutions >= 0
+        ):
+            raise ValueError("MembersWithSolutions.head_bits and n_solutions must be ints >= 0")
+        self.coco, self.head_bits, self.n_solutions = coco, head_bits, n_solutions
+
+    def fit(self, data: Any) -> MembersWithSolutions:
+        self.coco.fit(data)
+        return self
+
+    def propose(self, theta: Any, k: int) -> list[Any]:
+        n_bits = max(1, k - self.n_solutions)
+        rows = self.coco.propose_rows(theta, n_bits)
+        bits = [self.coco.member_bits_[r].copy() for r in rows]
+        solutions = [StoredSolution(self.coco.member_x_[r].copy()) for r in rows[: self.n_solutions]]
+        return (bits[: self.head_bits] + solutions + bits[self.head_bits :])[:k]
+
+
+def coco_miqp_exact(
+    *,
+    n_books: int,
+    data: Any = None,
+    learner: Any,
+    k: int = 25,
+    head_bits: int = 3,
+    n_solutions: int = 5,
+    mpcc_step: bool = True,
+    fallback: bool = True,
+) -> SolverPolicy:
+    """CoCo over modes, each class's nearest training row: the binary vectors of the first
+    ``head_bits`` rows (pinned QP, cells free → exact re-solve) and the stored solutions of the first
+    ``n_solutions`` (exact re-solve) are solved first and verified cheapest first, then the other
+    rows' binary vectors in CoCo's order (``k`` candidates in all, 20 binary vectors by default);
+    then an MPCC from the constructive placement and the constructive placement itself.
+
+    The levers, measured (BENCHMARKS.md, "coco_miqp_exact's levers"): mode classes with nearest
+    rows instead of 66-bit classes (mean cost at 100 training instances 780 → ≈ 400), the first 3
+    verified cheapest first, and the stored solutions beside them (≈ 400 → ≈ 285).
+    """
+    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
+
+    bits = Chained(PinnedQP(PinnedQPSettings(pinned=("modes", "theta", "a"))), _exact())
+    return SolverPolicy(
+        BitsOrSolution(bits, _exact()),
+        proposer=MembersWithSolutions(learner, head_bits, n_solutions),
+        k=k,
+        shelf=shelf_for(n_books),
+        fallback=_fallbacks(mpcc_step) if fallback else None,
+        rank_first=head_bits + n_solutions,
+    )
+
+
 def coco_exact_learner() -> Any:
+    """CoCo over the 18 mode bits (26 / 59 / 70 classes at 100 / 1000 / 5000 rows: learnable), each
+    class proposing its training row nearest the query, whose θ and a sections the pinned QP reads.
+
+    The 66-bit classes (modes, θ, a) it replaced are nearly one row each (94 / 802 of 100 / 1000
+    rows): the top classes were far from the query and their verified answers cost 2–3× more
+    (BENCHMARKS.md, "coco_miqp_exact's levers").
+    """
     from learners.coco import CoCoConfig, CoCoProposer
 
-    return CoCoProposer(CoCoConfig(hidden=1000, strategy="modes_theta_a"))
+    return CoCoProposer(
+        CoCoConfig(
+            hidden=1000,
+            strategy="modes",
+            propose_from="nearest",
+            per_class=1,
+            distinct_by="modes_theta_a",
+            keep_x=True,
+        )
+    )
 
 
 _HERE = "policies.pipelines"
@@ -501,9 +605,10 @@ BUILTINS: list[dict[str, Any]] = [
     _entry("knn_miqp_exact", "miqp_exact",
            "KNN's top 20 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",
            learner="knn_learner_binaries", solver="PIQP"),
-    _entry("coco_miqp_exact", "miqp_exact",
-           "CoCo over modes+θ+a (1000 units), top 20 → pinned QP → exact re-solve → fallback (ours)",
-           learner="coco_exact_learner", solver="PIQP", cache="coco_exact"),
+    _entry("coco_miqp_exact", "coco_miqp_exact",
+           "CoCo over modes (1000 units), each class's nearest row: its bits → pinned QP → exact re-solve, "
+           "first 5 also from its stored x; cheapest first of 8, fallback (ours)",
+           learner="coco_exact_learner", solver="PIQP", cache="coco_exact_modes"),
     _entry("miqp_full_exact", "miqp_full_exact", "miqp_full, then the exact re-solve from its point (ours)",
            solver="SCIP+PIQP", needs_before_scene=True),
 ]  # fmt: skip

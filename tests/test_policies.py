@@ -223,12 +223,15 @@ def library():
     return ArrayData(np.array(theta), x=np.array(xs), binaries=np.array(bits))
 
 
-@pytest.mark.parametrize("name", ["knn_exact", "knn_miqp_exact"])
+@pytest.mark.parametrize("name", ["knn_exact", "knn_miqp_exact", "coco_miqp_exact"])
 def test_the_exact_routes_end_in_verified_placements(name, library):
     """Learner → (pinned QP →) exact re-solve: success without the fallback on most, with it on all."""
+    from policies import fitted_learner
+
     tests = [sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i)) for i in range(8)]
-    bare = make_policy(name, data=library, fallback=False)
-    with_fallback = make_policy(name, data=library)
+    learner = fitted_learner(name, library)  # fitted once (CoCo's training is the slow part)
+    bare = make_policy(name, learner=learner, fallback=False)
+    with_fallback = make_policy(name, learner=learner)
     bare_ok = 0
     for inst in tests:
         r = bare.solve(inst)
@@ -260,6 +263,40 @@ def test_the_pinned_qp_then_exact_resolve_chain_verifies_on_seeded_instances(lib
         r = chain.solve(inst, layout.encode(label.x))
         verified += r.found and verify(inst, r.placement).success
     assert tried >= 6 and verified >= tried - 1
+
+
+def test_coco_members_with_solutions_orders_bits_then_stored_solutions_and_dispatches_by_kind():
+    """coco_miqp_exact's candidates: the first rows' bits, the first rows' stored x, the other rows'
+    bits; a binary vector goes to the pinned-QP chain, a stored solution to the exact re-solve."""
+    from policies.pipelines import BitsOrSolution, MembersWithSolutions, StoredSolution
+
+    class Rows:  # a fitted CoCo learner's member interface
+        member_bits_ = np.arange(10)[:, None] * np.ones((1, 4), dtype=np.int8)
+        member_x_ = np.arange(10)[:, None] * np.ones((1, 6)) + 0.5
+
+        def propose_rows(self, theta, k):
+            return [7, 2, 9, 4, 1, 0, 3][:k]
+
+    cands = MembersWithSolutions(Rows(), head_bits=2, n_solutions=3).propose(np.zeros(17), 6)
+    kinds = ["x" if isinstance(c, StoredSolution) else "bits" for c in cands]
+    assert kinds == ["bits", "bits", "x", "x", "x", "bits"]
+    assert [int(c.x[0] if isinstance(c, StoredSolution) else c[0]) for c in cands] == [7, 2, 7, 2, 9, 9]
+
+    class Tag:
+        def __init__(self, name):
+            self.name = name
+
+        def solve(self, instance, guess, trial=1):
+            return SolveResult(True, None, None, self.name, trials=trial, x=np.asarray(guess, dtype=float))
+
+    solver = BitsOrSolution(Tag("bits"), Tag("exact"))
+    inst = sample_instance(np.random.default_rng(0))
+    assert [solver.solve(inst, c).status for c in cands] == [
+        "bits" if k == "bits" else "exact" for k in kinds
+    ]
+    np.testing.assert_array_equal(solver.solve(inst, cands[2]).x, Rows.member_x_[7])
+    with pytest.raises(ValueError, match="keep_x"):
+        MembersWithSolutions(object())
 
 
 def test_rank_first_verifies_the_cheapest_of_the_first_candidates_first():
