@@ -422,16 +422,19 @@ class CoCoProposer:
 
     def _nearest_members(self, cls: int, dist: np.ndarray, seen: set[bytes]):
         """Class ``cls``'s rows nearest first (by ``dist``), each new at the distinct_by width (added to
-        ``seen`` as it is yielded)."""
+        ``seen`` as it is yielded): a partial sort of the nearest few, the whole class only if needed."""
         rows = self._class_rows[cls]
-        done, ask = 0, min(len(rows), 2 * self.config.per_class)
-        while done < len(rows):
-            for row in rows[smallest_k(dist[rows], ask)][done:]:
+        visited: set[int] = set()
+        few = smallest_k(dist[rows], min(len(rows), 2 * self.config.per_class))
+        for window in (few, None):
+            for row in rows[window if window is not None else np.argsort(dist[rows], kind="stable")]:
+                if row in visited:
+                    continue
+                visited.add(row)
                 key = self.member_bits_[row, : self._distinct_width].tobytes()
                 if key not in seen:
                     seen.add(key)
                     yield row
-            done, ask = ask, min(len(rows), 2 * ask)
 
     @property
     def n_strategies(self) -> int:
