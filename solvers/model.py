@@ -813,7 +813,7 @@ def _lean_rows(model: BookshelfModel, x: Any, th: _Theta, side: _Lean) -> list[R
         else:
             nb = i - 1 if left else i + 1
             j = lay.pair_of(nb, i) if left else lay.pair_of(i, nb)
-            rows += _lean_support(model, x, th, side, i, nb, j, gate, pivot, top, lever)
+            rows += _lean_support(model, x, th, side, _LeanOn(i, nb, j, gate, pivot, top, lever))
             if not c.lean_chains:
                 # K5 / L5: 1 ≤ 0 when both lean the same way (M per unmet literal otherwise)
                 chain = gate + _gate(model, (nb, side.mode, 1))
@@ -836,21 +836,22 @@ def _lean_rows(model: BookshelfModel, x: Any, th: _Theta, side: _Lean) -> list[R
     return rows
 
 
-def _lean_support(
-    model: BookshelfModel,
-    x: Any,
-    th: _Theta,
-    side: _Lean,
-    i: int,
-    nb: int,
-    j: int,
-    gate: tuple[tuple[int, int], ...],
-    pivot: tuple[Any, Any],
-    top: tuple[Any, Any],
-    lever: Any,
-) -> list[Row]:
+class _LeanOn(NamedTuple):
+    """Stored book ``i`` leaning on neighbour ``nb`` across pair ``j``'s line, under ``gate``."""
+
+    i: int
+    nb: int
+    j: int
+    gate: tuple[tuple[int, int], ...]
+    pivot: tuple[Any, Any]  # its floor corner
+    top: tuple[Any, Any]  # its top corner on the lean side
+    lever: Any  # px its centre sits past the pivot
+
+
+def _lean_support(model: BookshelfModel, x: Any, th: _Theta, side: _Lean, on: _LeanOn) -> list[Row]:
     """K1 / L1 (the lean's contact on neighbour ``nb`` through pair j's line) and K4 / L4 (its friction)."""
     c, f, big, rows = model.config, side.family, model.big_m_length, []
+    i, nb, j, gate, pivot, top, lever = on
     own = _relaxed(f, f"{f}1:b{i}.own.v{side.top}", _sep(model, x, j, top), 0.0, 0.0, x, gate, big, True)
     # per case: (gate, name, the neighbour's corner on the line, whether that corner must lie below
     # the top corner, the heights the contact may be at for the friction rows)
@@ -862,7 +863,7 @@ def _lean_support(
         standing = gate + _gate(model, *((nb, m, 0) for m in _LYING))
         corner = _vertex(model, x, nb, side.nb_corner["UP"])
         cases = [(standing, f"v{side.nb_corner['UP']}", corner, False, ())]  # the rest: _standing_support
-        rows += _standing_support(model, x, th, side, i, nb, j, standing, pivot, top, corner, lever)
+        rows += _standing_support(model, x, th, side, on._replace(gate=standing), corner)
         for m in _LYING:
             corner = _vertex(model, x, nb, side.nb_corner[m])
             name = f"{m}.v{side.nb_corner[m]}"
@@ -905,18 +906,7 @@ def _friction(
 
 
 def _standing_support(
-    model: BookshelfModel,
-    x: Any,
-    th: _Theta,
-    side: _Lean,
-    i: int,
-    nb: int,
-    j: int,
-    gate: tuple[tuple[int, int], ...],
-    pivot: tuple[Any, Any],
-    top: tuple[Any, Any],
-    corner: tuple[Any, Any],
-    lever: Any,
+    model: BookshelfModel, x: Any, th: _Theta, side: _Lean, on: _LeanOn, corner: tuple[Any, Any]
 ) -> list[Row]:
     """A lean on a standing neighbour (UP, KL, KR): the lower of the two top corners rests on the
     other book's face. Which one is chosen by Θ: on a neighbour at least as tall, the leaning book's
@@ -924,6 +914,7 @@ def _standing_support(
     corner; on a shorter one, the neighbour's top corner lies on the leaning face (the line through
     the pivot) below the leaning book's top corner."""
     f, big, rows = side.family, model.big_m_length, []
+    i, nb, j, gate, pivot, top, lever = on
     taller = th.at_least_as_tall(nb, i)  # 1: the neighbour's face carries the contact
     face = _vertex(model, x, nb, side.nb_face)
     # slack for the other case: M when the case is not Θ's (a Θ constant, not a mode literal)
