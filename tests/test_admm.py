@@ -77,7 +77,8 @@ def test_blocks_split_the_families_as_in_the_paper():
     x, theta = np.zeros(model.layout.n_vars), np.ones(model.theta_size)
     mi = miqp_rows(model, x, theta)
     assert not any(r.bilinear for r in mi)
-    assert {r.part for r in mi if r.family in "HIJKL"} == set(MIQP_PARTS)
+    # the paper's rows have no K5 / L5 (the physical model's no-chain rows, also linear)
+    assert {r.part for r in mi if r.family in "HIJKL"} == set(MIQP_PARTS) - {"K5", "L5"}
     assert not any(r.family in "CEF" or r.part in ("K1", "L1") for r in mi)
     nl = nlp_rows(model, x, theta)
     assert {r.family for r in nl} == set("ACEFHIJKL")

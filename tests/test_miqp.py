@@ -80,7 +80,7 @@ def test_poly_rows_equal_the_model_rows_numerically(instances, profile):
     exact = model.rows(x, inst.theta, families)
     for theta in (inst.theta, None):
         rows = poly_rows(model, theta, families)
-        point = np.concatenate([x, inst.theta])
+        point = np.concatenate([x, model.extended_theta(inst.theta)])
         for r, (_, label, terms, lb, ub, gate) in zip(exact, rows, strict=True):
             value = sum(c * np.prod(point[list(k)]) for k, c in terms.items())
             assert value == pytest.approx(float(r.expr), abs=1e-9), label

@@ -36,9 +36,11 @@ def test_bonmin_returns_within_its_limit_and_prints_nothing(bonmin, capfd, offse
 def test_bonmin_answers_again_after_a_call_was_cut_off(bonmin):
     inst = _instance(2)
     bonmin.solve(inst, "manual")  # cut off: the child is killed and a fresh one started
-    easy = BonminSolver(BonminSettings(time_limit=20.0))
+    # what is tested is that a fresh child answers, not how fast: 2.9 s on a quiet machine, past
+    # Bonmin's own 14 s share of a 20 s limit on a loaded one (CI, 2026-12-18)
+    easy = BonminSolver(BonminSettings(time_limit=90.0))
     try:
-        result = easy.solve(_instance(6), "manual")  # solved in 2.9 s before
+        result = easy.solve(_instance(6), "manual")
     finally:
         easy.close()
     assert result.found and result.status != "wall-clock limit"
