@@ -300,10 +300,11 @@ def trained_learner(args: Args, method: str):
         raise InputError(f"--learner-path: {e} (--methods {method}, --n-books {args.n_books})") from None
 
 
-def policy_for(args: Args, method: str, size: int):
-    """The method's policy for ``size``, built once per process; slow learners are cached on disk."""
+def policy_for(args: Args, method: str, size: int, identity: str):
+    """The method's policy for ``size``, built once per process and run ``identity`` (run_identity,
+    computed once by the caller); slow learners are cached on disk."""
     spec = policy_spec(method)
-    key = (method, size, run_identity(args, spec))
+    key = (method, size, identity)
     if key not in _POLICIES:
         learner = None
         if spec.needs_data and args.learner_path is not None:
@@ -328,7 +329,7 @@ def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]], str]) -
     args, spec, size, items, identity = job
     if spec.name not in available_policies():
         add_spec(spec)  # a worker process learns an entry registered by import path in the parent
-    policy = policy_for(args, spec.name, size)
+    policy = policy_for(args, spec.name, size, identity)
     out = []
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
@@ -438,7 +439,7 @@ def run(args: Args) -> list[dict]:
         for size in sizes if spec.needs_data else (0,):
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s, identity) not in done]
             if todo and spec.needs_data and args.jobs > 1:
-                policy_for(args, method, size)  # data and learners are made (and cached) once, here
+                policy_for(args, method, size, identity)  # data and learners are made (and cached) once, here
             jobs += [(args, spec, size, todo[k : k + CHUNK], identity) for k in range(0, len(todo), CHUNK)]
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
