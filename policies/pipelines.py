@@ -347,6 +347,13 @@ def _exact(max_iter: int | None = 30) -> Any:
     return ExactResolver(ExactResolveSettings(max_iter=max_iter))
 
 
+def _pinned_then_exact(pinned: tuple[str, ...]) -> Chained:
+    """The pinned QP (``pinned`` bit groups; the rest of its cells free), then the exact re-solve."""
+    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
+
+    return Chained(PinnedQP(PinnedQPSettings(pinned=pinned)), _exact())
+
+
 def _constructive() -> Any:
     from solvers.constructive import ConstructiveSolver
 
@@ -417,11 +424,8 @@ def miqp_exact(
     the first ``rank_first`` verified cheapest first; then an MPCC from the constructive placement
     (``mpcc_step``) and the constructive placement itself as last resorts.
     """
-    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
-
-    solver = Chained(PinnedQP(PinnedQPSettings(pinned=tuple(pinned))), _exact())
     return SolverPolicy(
-        solver,
+        _pinned_then_exact(tuple(pinned)),
         proposer=learner,
         k=k,
         shelf=shelf_for(n_books),
@@ -514,11 +518,8 @@ def coco_miqp_exact(
     rows instead of 66-bit classes (mean cost at 100 training instances 780 → ≈ 400), the first 3
     verified cheapest first, and the stored solutions beside them (≈ 400 → ≈ 285).
     """
-    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
-
-    bits = Chained(PinnedQP(PinnedQPSettings(pinned=("modes", "theta", "a"))), _exact())
     return SolverPolicy(
-        BitsOrSolution(bits, _exact()),
+        BitsOrSolution(_pinned_then_exact(("modes", "theta", "a")), _exact()),
         proposer=MembersWithSolutions(learner, head_bits, n_solutions),
         k=k,
         shelf=shelf_for(n_books),
