@@ -57,7 +57,7 @@ import scipy.sparse as sp
 
 from bookshelf_env.geometry import vertices
 from bookshelf_env.instance import Instance
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key
+from solvers.model import FAMILIES, BookshelfModel, ModelConfig, gate_table, gates_hold, shelf_key
 from solvers.result import SolveResult
 
 NORMAL_SOURCES = ("mix", "vertices", "guess")
@@ -184,12 +184,8 @@ class _Structure:
         self.labels = tuple(r.label for r in rows)
         jac = ca.jacobian(g, u)
         assert not ca.depends_on(jac, u), "with R, a and z fixed every row is affine in (p, v, b)"
-        # the gate literals of each row (index into z, required value), padded: enforced where all hold
-        width = max((len(r.gate) for r in rows), default=0)
-        self.gate_z, self.gate_req = np.full((len(rows), width), -1), np.zeros((len(rows), width))
-        for r, row in enumerate(rows):
-            for k, (iz, req) in enumerate(row.gate):
-                self.gate_z[r, k], self.gate_req[r, k] = iz - lay.z_start, req
+        # the gate literals of each row (index into z, required value): enforced where all hold
+        self.gate_z, self.gate_req = gate_table([r.gate for r in rows], lay.z_start)
         gated = np.any(self.gate_z >= 0, axis=1)
         for r, c in zip(*ca.jacobian(g, w[n_w - lay.n_binaries :]).sparsity().get_triplet(), strict=True):
             assert c in self.gate_z[r], f"row {rows[r].label}: a mode binary outside its gate"
@@ -397,7 +393,7 @@ class ExactResolver:
         x[lay.z_slice] = fixed["z"]
         a_eq, a_in, g0, q = (np.asarray(v, dtype=float).ravel() for v in st.coefficients(x[st.fixed], theta))
         # rows of modes that are off are dropped: kept in PIQP's pattern as 0 ≤ 1 (zero coefficients)
-        active = np.all((st.gate_z < 0) | (fixed["z"][np.maximum(st.gate_z, 0)] == st.gate_req), axis=1)
+        active = gates_hold(st.gate_z, st.gate_req, fixed["z"])
         on = active[st.ineq_rows]
         b_eq = st.lb[st.eq_rows] - g0[st.eq_rows]
         h_l = np.where(on, st.lb[st.ineq_rows] - g0[st.ineq_rows], -np.inf)

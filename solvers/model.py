@@ -39,11 +39,32 @@ FAMILIES = ("A", "B", "C", "D", "E", "F", "G", "H", "I", "J", "K", "L")
 CORNER_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
 INF = float("inf")
 MODEL_PROFILES = ("paper", "physical")  # ModelConfig.profile names (evaluate.py --model)
+# the fields ModelConfig.physical() sets (the paper's defaults otherwise), and their values there
+PHYSICAL_PRESET: dict[str, Any] = {
+    "lean_support": "contact", "lean_friction": 0.04, "lean_com_margin": 0.5, "wall_lean": "contact",
+    "solver_margin": 1e-4, "lean_chains": False, "floor_offset": 0.05,
+}  # fmt: skip
 
 
 def worst_violation(violations: dict[str, float]) -> float | None:
     """The largest violation over the families A–L (other keys, e.g. "integrality", are ignored)."""
     return max((v for k, v in violations.items() if k in FAMILIES), default=None)
+
+
+def gate_table(gates: Sequence[tuple[tuple[int, int], ...]], z_start: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows' gates (``Row.gate``) padded to one width, for solvers with the binaries fixed: (R, G)
+    indices into z (x index − ``z_start``; −1 pads) and the values they require."""
+    width = max((len(g) for g in gates), default=0)
+    gate_z, gate_req = np.full((len(gates), width), -1), np.zeros((len(gates), width))
+    for r, gate in enumerate(gates):
+        for k, (iz, req) in enumerate(gate):
+            gate_z[r, k], gate_req[r, k] = iz - z_start, req
+    return gate_z, gate_req
+
+
+def gates_hold(gate_z: np.ndarray, gate_req: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(R,) whether every literal of each row's gate holds for the 0/1 mode binaries ``z``."""
+    return np.all((gate_z < 0) | (z[np.maximum(gate_z, 0)] == gate_req), axis=1)
 
 
 class Row(NamedTuple):
@@ -64,9 +85,8 @@ class Row(NamedTuple):
     lb: float
     ub: float
     bilinear: bool = False
-    gate: tuple[
-        tuple[int, int], ...
-    ] = ()  # (index of a mode binary in x, required value): all met → enforced
+    # (index of a mode binary in x, required value) per literal: the row holds when all are met
+    gate: tuple[tuple[int, int], ...] = ()
 
     @property
     def part(self) -> str:
@@ -87,13 +107,9 @@ class ModelConfig:
     wall_thickness: float = 7.0  # px, t_w: the left-wall lean window is [L − δ, L + t_w + δ]
     right_wall: Literal["paper", "symmetric"] = "paper"  # [Rt − δ, Rt + δ] or [Rt − t_w − δ, Rt + δ]
     # ---- the physical profile (issue 14; physics-agreement.md), off in the paper's rows ----
-    lean_support: Literal["paper", "contact"] = (
-        "paper"  # contact: the neighbour's corner (by its mode) on the face
-    )
-    lean_friction: float | None = None  # μ of the floor under a leaning book's pivot; None: no friction rows
-    lean_com_margin: float | None = (
-        None  # px the centre sits past the pivot, wall leans too; None: paper's K2
-    )
+    lean_support: Literal["paper", "contact"] = "paper"  # contact: the neighbour's corner on the face
+    lean_friction: float | None = None  # μ under a leaning book's pivot; None: no friction rows
+    lean_com_margin: float | None = None  # px the centre sits past the pivot, wall leans too; None: K2's
     wall_lean: Literal["paper", "contact"] = "paper"  # contact: the top corner within δ of the wall's face
     solver_margin: float = 0.0  # kept inside the verifier's lines: r00 ≥ it, floor contacts ≤ δ − it (px)
     lean_chains: bool = True  # False: no book leans on a neighbour leaning the same way (K5 / L5)
@@ -130,10 +146,7 @@ class ModelConfig:
           rows are one book's statics; a chain loads the lower book with the upper one's push, and
           measured chains slid where each book alone would hold.
         """
-        base = {"lean_support": "contact", "lean_friction": 0.04, "lean_com_margin": 0.5,
-                "wall_lean": "contact", "solver_margin": 1e-4, "lean_chains": False,
-                "floor_offset": 0.05}  # fmt: skip
-        return cls(**{**base, **overrides})
+        return cls(**{**PHYSICAL_PRESET, **overrides})
 
     @classmethod
     def profile(cls, name: str, **overrides: Any) -> ModelConfig:
@@ -147,17 +160,9 @@ class ModelConfig:
     @property
     def profile_name(self) -> str:
         """``"paper"`` or ``"physical"`` when the profile's fields are its presets, else ``"custom"``."""
-        fields = (
-            "lean_support",
-            "lean_friction",
-            "lean_com_margin",
-            "wall_lean",
-            "solver_margin",
-            "lean_chains",
-        )
         for name in MODEL_PROFILES:
             preset = ModelConfig.profile(name)
-            if all(getattr(self, f) == getattr(preset, f) for f in fields):
+            if all(getattr(self, f) == getattr(preset, f) for f in PHYSICAL_PRESET):
                 return name
         return "custom"
 

@@ -155,6 +155,7 @@ def test_paper_rows_are_the_default_and_the_physical_rows_only_add_or_tighten():
     paper, physical = BookshelfModel(3), BookshelfModel(3, ModelConfig.physical())
     assert ModelConfig().profile_name == "paper" and ModelConfig.physical().profile_name == "physical"
     assert ModelConfig(lean_friction=0.2).profile_name == "custom"
+    assert ModelConfig(floor_offset=0.1).profile_name == "custom"
     rng = np.random.default_rng(0)
     x, theta = rng.normal(size=paper.layout.n_vars) * 30, rng.uniform(10, 90, size=paper.theta_size)
     paper_labels = {r.label for r in paper.rows(x, theta)}

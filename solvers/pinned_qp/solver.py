@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from bookshelf_env.instance import Instance
-from solvers.model import BookshelfModel, ModelConfig, shelf_key, worst_violation
+from solvers.model import BookshelfModel, ModelConfig, gates_hold, shelf_key, worst_violation
 from solvers.pinned_qp.structure import QPData, QPStructure
 from solvers.relaxation import BinaryLayout, GridConfig
 from solvers.result import SolveResult
@@ -184,7 +184,7 @@ class PinnedQP:
         # bounds of the model rows: constant and the mode binary moved to the right-hand side
         lo, hi = np.empty(st.m), np.empty(st.m)
         nmr = st.n_model_rows
-        zon = np.all((st.gate_z < 0) | (z[np.maximum(st.gate_z, 0)] == st.gate_req), axis=1)
+        zon = gates_hold(st.gate_z, st.gate_req, z)
         shift = consts + st.row_zcoef  # value of the z part where the gate holds
         lo[:nmr] = np.where(zon, st.row_lb - shift, -np.inf)
         hi[:nmr] = np.where(zon, st.row_ub - shift, np.inf)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from solvers.model import FAMILIES, BookshelfModel
+from solvers.model import FAMILIES, BookshelfModel, gate_table
 from solvers.relaxation import BinaryLayout, GridConfig, Poly, bilinear_monomials, poly_rows
 
 
@@ -44,7 +44,6 @@ class QPStructure:
         lam_ent: list[tuple[int, int, int, float]] = []  # (entry, product, corner, scale)
         self.row_lb, self.row_ub = [], []
         row_const: list[tuple[int, int, float]] = []  # (row, θ-monomial, coefficient)
-        row_gates: list[tuple[tuple[int, int], ...]] = []  # (index into z, required value) per row
         row_zcoef: list[float] = []  # the rows' z part where every gate literal holds
 
         def entry(r: int, c: int) -> int:
@@ -53,7 +52,7 @@ class QPStructure:
             return len(ent_r) - 1
 
         for r, (_, label, terms, lb, ub, gate) in enumerate(rows):
-            zs, lin = [], {}
+            lin = {}
             zc = 0.0
             required = dict(gate)
             for key, coef in terms.items():
@@ -65,7 +64,6 @@ class QPStructure:
                         raise NotImplementedError(f"row {label}: z enters as {key}")
                     if zk[0] not in required:
                         raise NotImplementedError(f"row {label}: z {zk[0]} is not in the row's gate")
-                    zs.append(zk[0])
                     zc += coef * required[zk[0]]
                 elif not xk:
                     row_const.append((r, th_index(tk), coef))
@@ -85,7 +83,6 @@ class QPStructure:
             for i, srcs in lin.items():
                 e = entry(r, i)
                 lin_src += [(e, t, coef) for t, coef in srcs]
-            row_gates.append(tuple((k - nx, req) for k, req in gate))
             row_zcoef.append(zc)
             self.row_lb.append(lb)
             self.row_ub.append(ub)
@@ -141,13 +138,8 @@ class QPStructure:
         self.env = np.array(env, dtype=int).reshape(-1, 4, 2)  # (product, row e, a / v entry)
         self.row_lb, self.row_ub = np.array(self.row_lb), np.array(self.row_ub)
         self.row_zcoef = np.array(row_zcoef)
-        # gate literals padded to one width: a row is enforced when z[gate_z] == gate_req everywhere
-        width = max((len(g) for g in row_gates), default=0)
-        self.gate_z = np.full((n_model_rows, width), -1)
-        self.gate_req = np.zeros((n_model_rows, width))
-        for r, g in enumerate(row_gates):
-            for k, (iz, req) in enumerate(g):
-                self.gate_z[r, k], self.gate_req[r, k] = iz, req
+        # gate literals (model.gate_table): a row is enforced when z[gate_z] == gate_req everywhere
+        self.gate_z, self.gate_req = gate_table([row.gate for row in rows], nx)
         gated = np.any(self.gate_z >= 0, axis=1)
         # model rows with no variable (a rule on the modes alone, e.g. model K5): checked, not solved
         has_entry = np.zeros(n_model_rows, dtype=bool)
