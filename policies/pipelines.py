@@ -231,10 +231,16 @@ def mpcc_constructive(
     return mpcc_policy(mpcc_strategy, shelf, proposer=ConstructiveProposer(shelf), k=1)
 
 
-def admm(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
-    from solvers.admm import ADMMSolver
+def admm(*, n_books: int, data: Any = None, learner: Any = None, finish: bool = False) -> SolverPolicy:
+    """ADMM of formulation.md §7 from the manual guess; ``finish``: ours, the fixed-mode NLP solve
+    when the loop stops unconverged (solvers/admm.py)."""
+    from solvers.admm import ADMMSettings, ADMMSolver
 
-    return SolverPolicy(ADMMSolver(), guess="manual", shelf=shelf_for(n_books))
+    return SolverPolicy(ADMMSolver(ADMMSettings(finish=finish)), guess="manual", shelf=shelf_for(n_books))
+
+
+def admm_finish(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    return admm(n_books=n_books, finish=True)
 
 
 def bonmin(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
@@ -578,6 +584,9 @@ BUILTINS: list[dict[str, Any]] = [
            "MPCC from the constructive placement (ours; Θ only): Uno, then capped IPOPT if verify rejects",
            solver="Uno+IPOPT"),
     _entry("admm", "admm", "ADMM between a SCIP MIQP block and an IPOPT NLP block, manual guess",
+           solver="SCIP+IPOPT", needs_before_scene=True),
+    _entry("admm_finish", "admm_finish",
+           "ADMM, then its NLP block with the modes fixed when the loop stops unconverged (ours)",
            solver="SCIP+IPOPT", needs_before_scene=True),
     _entry("bonmin", "bonmin", "the exact MIBLP in casadi's Bonmin (B-BB), manual guess",
            solver="Bonmin", needs_before_scene=True),

@@ -34,6 +34,15 @@ x₂ (``extras["last_placement"]`` when not found).
 A block that fails (SCIP error or no incumbent, IPOPT without a finite point) ends the run with
 found=False and a status naming the block.
 
+Finish (``ADMMSettings.finish``, ours, off by default as in the paper): when the loop stops without
+converging but with an iterate x₂, the NLP block is solved once more with the consensus weight off
+and z fixed to x₂'s modes (the largest z of each book), from x₂: the exact MIBLP with those modes.
+Its point is the answer when IPOPT solved and the exact rows hold within ``exact_tol`` (status
+"finished"). Why: in the paper's split z is continuous in the NLP block, and a mode row gated by z
+is relaxed by M·(1 − z), so rows that must hold with equality (the physical model's lean contacts)
+are met only as ρ → ∞; with the physical rows the loop ends "stalled" or at the cap with the modes
+agreed in 22 of 60 measured runs (benchmarks/admm_results.md, "The finish").
+
 Backend options: ``scip_params`` (e.g. ``"limits/gap"``, ``"numerics/feastol"``) and
 ``ipopt_options`` (casadi names, e.g. ``"ipopt.tol"``, ``"ipopt.mu_init"``) are forwarded verbatim.
 """
@@ -77,6 +86,7 @@ class ADMMSettings:
     exact_tol: float | None = 1e-3  # ... and x2 with z rounded violates no exact row A–L by more (None: off)
     miqp_gap: float = 0.0  # SCIP limits/gap; > 0 lets SCIP stop at the previous incumbent (measured: stalls)
     nlp_mode_sums: bool = False  # add G's Σz = 1 rows to the NLP block (not in the paper's split)
+    finish: bool = False  # unconverged: the NLP block once more with x2's modes fixed (module docstring)
     time_limit: float = 60.0  # s, wall clock of a whole solve call: no block starts after it
     miqp_time_limit: float = 10.0  # s per SCIP solve (less when the call's time is running out)
     nlp_time_limit: float = 10.0  # s per IPOPT solve
@@ -104,8 +114,9 @@ class ADMMSettings:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"ADMMSettings.{name} must be an int >= 1, got {value!r}")
-        if not isinstance(self.nlp_mode_sums, bool):
-            raise ValueError(f"ADMMSettings.nlp_mode_sums must be a bool, got {self.nlp_mode_sums!r}")
+        for name in ("nlp_mode_sums", "finish"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"ADMMSettings.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("scip_params", "ipopt_options"):
             if not isinstance(getattr(self, name), Mapping):
                 raise ValueError(f"ADMMSettings.{name} must be a mapping, got {type(getattr(self, name))}")
@@ -316,17 +327,29 @@ class _NLPBlock:
         self.build_time = time.perf_counter() - start
 
     def solve(
-        self, theta: np.ndarray, target: np.ndarray, weights: np.ndarray, x0: np.ndarray
+        self,
+        theta: np.ndarray,
+        target: np.ndarray,
+        weights: np.ndarray,
+        x0: np.ndarray,
+        z: np.ndarray | None = None,
     ) -> tuple[np.ndarray | None, bool, str, float]:
-        """(x or None, success, status, IPOPT wall time)."""
+        """(x or None, success, status, IPOPT wall time); ``z`` given: the mode binaries fixed to it."""
+        lbx, ubx = self.lbx, self.ubx
+        if z is not None:
+            zs = self.model.layout.z_slice
+            lbx, ubx = lbx.copy(), ubx.copy()
+            lbx[zs], ubx[zs] = z, z
+            x0 = x0.copy()
+            x0[zs] = z
         try:
-            out = self.solver(x0=x0, p=np.concatenate([theta, target, weights]), lbx=self.lbx, ubx=self.ubx,
+            out = self.solver(x0=x0, p=np.concatenate([theta, target, weights]), lbx=lbx, ubx=ubx,
                               lbg=self.lbg, ubg=self.ubg)  # fmt: skip
         except RuntimeError as e:  # the backend gave up without a result
             return None, False, f"backend error: {e}", 0.0
         stats = self.solver.stats()
         # IPOPT relaxes bounds by ~1e-8 (bound_relax_factor): clip, so a lying book's r00 is not −1e-8
-        x = np.clip(np.asarray(out["x"], dtype=float).ravel(), self.lbx, self.ubx)
+        x = np.clip(np.asarray(out["x"], dtype=float).ravel(), lbx, ubx)
         if not np.all(np.isfinite(x)):
             return (
                 None,
@@ -447,6 +470,15 @@ class ADMMSolver:
             rho *= growth
             weights = weights * growth
             w = w / growth
+        finished = None
+        if s.finish and not found and x1 is not None and time.perf_counter() < deadline:
+            t0 = time.perf_counter()
+            finished = self._finish(built, theta, x2)
+            nlp_time += time.perf_counter() - t0
+            solver_time += finished[2]
+            nlp_statuses.append(finished[1])
+            if finished[0] is not None:
+                status, found, x2 = "finished", True, finished[0]
         wall = time.perf_counter() - start
         placement = model.placement(x2)
         violations = model.max_violation(x2, theta)
@@ -478,5 +510,25 @@ class ADMMSolver:
                 "x1": x1,
                 "miqp_binaries": None if x1 is None else np.rint(x1[model.layout.z_slice]).astype(np.int8),
                 "last_placement": placement,
+                "finish_status": None if finished is None else finished[1],
             },
         )
+
+    def _finish(
+        self, built: _Built, theta: np.ndarray, x2: np.ndarray
+    ) -> tuple[np.ndarray | None, str, float]:
+        """The NLP block without the consensus term and with z fixed to x2's modes: (x if it holds the
+        exact rows within ``exact_tol``, else None; IPOPT's status; IPOPT's time)."""
+        model, lay = built.model, built.model.layout
+        z = np.zeros(lay.n_binaries)
+        for b in range(lay.n_bodies):
+            idx = [lay.z(b, m) - lay.z_start for m in lay.modes(b)]
+            z[idx[int(np.argmax(x2[lay.z_slice][idx]))]] = 1.0
+        zero = np.zeros_like(x2)
+        x, ok, status, t = built.nlp.solve(theta, zero, zero, x2, z=z)
+        if x is None or not ok:
+            return None, status, t
+        tol = self.settings.exact_tol
+        if tol is not None and worst_violation(model.max_violation(x, theta)) > tol:
+            return None, f"{status}, exact rows violated", t
+        return x, status, t

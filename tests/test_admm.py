@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bookshelf_env import GeneratorConfig, sample_instance
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import verify
 from policies import SolverPolicy
 from solvers.admm import MIQP_PARTS, ADMMSettings, ADMMSolver, miqp_rows, nlp_rows
 from solvers.bonmin import BonminSettings, BonminSolver
-from solvers.model import BookshelfModel
+from solvers.model import BookshelfModel, ModelConfig
 from tests.scenes import easy_instance as _easy
 
 
@@ -66,6 +67,26 @@ def test_iteration_cap_ends_with_found_false():
     assert result.extras["last_placement"].shape == (4, 3)
 
 
+def test_the_finish_fixes_the_agreed_modes_where_the_physical_rows_stall_the_loop():
+    """Seed 1_000_041 under the physical rows: the blocks agree on the modes, but the NLP block's
+    relaxed z keeps a lean contact 0.1 px open, so the loop stalls; the fixed-mode NLP solve closes it."""
+    inst = sample_instance(np.random.default_rng(1_000_041), GeneratorConfig(n_books=3))
+    physical = ModelConfig.physical()
+    plain = ADMMSolver(model_config=physical).solve(inst, "manual")
+    assert not plain.found and plain.status in ("stalled", "iteration cap")
+    assert plain.extras["finish_status"] is None
+    finished = ADMMSolver(ADMMSettings(finish=True), model_config=physical).solve(inst, "manual")
+    assert finished.found and finished.status == "finished", finished.status
+    assert finished.max_violation <= 1e-3
+    np.testing.assert_array_equal(finished.binaries, plain.binaries)  # the modes ADMM had agreed on
+    assert verify(inst, finished.placement).success
+
+
+def test_the_finish_leaves_a_converged_run_alone():
+    result = ADMMSolver(ADMMSettings(finish=True)).solve(_easy(), "manual")
+    assert result.status == "converged" and result.extras["finish_status"] is None
+
+
 def test_admm_as_a_policy(admm):
     policy = SolverPolicy(admm, guess="manual")
     result = policy.solve(_easy())
@@ -97,7 +118,8 @@ def test_bonmin_solves_the_easy_scene():
     "field, value",
     [("rho", 0.0), ("gamma", 0.5), ("unit_scale", float("nan")), ("binary_scale", -1.0), ("max_iter", 0),
      ("max_iter", 2.5), ("tol", 0.0), ("exact_tol", -1.0), ("miqp_gap", 1.0), ("nlp_mode_sums", 1),
-     ("miqp_time_limit", float("inf")), ("scip_params", 3), ("rho_max", 0.5), ("stall_iter", 0)],
+     ("finish", "yes"), ("miqp_time_limit", float("inf")), ("scip_params", 3), ("rho_max", 0.5),
+     ("stall_iter", 0)],
 )  # fmt: skip
 def test_bad_admm_settings_raise_naming_the_field(field, value):
     with pytest.raises(ValueError, match=f"ADMMSettings.{field}"):
