@@ -41,7 +41,7 @@ INF = float("inf")
 MODEL_PROFILES = ("paper", "physical")  # ModelConfig.profile names (evaluate.py --model)
 # the fields ModelConfig.physical() sets (the paper's defaults otherwise), and their values there
 PHYSICAL_PRESET: dict[str, Any] = {
-    "lean_support": "contact", "lean_friction": 0.04, "lean_com_margin": 0.5, "wall_lean": "contact",
+    "lean_support": "contact", "lean_friction": 0.04, "lean_com_margin": 1.0, "wall_lean": "contact",
     "solver_margin": 1e-4, "lean_chains": False, "floor_offset": 0.05,
 }  # fmt: skip
 
@@ -131,8 +131,11 @@ class ModelConfig:
           others less), and pymunk's rounded corners and the impact of settling into a contact make
           leans at 0.5–0.7 × the statics' friction slide (measured on claimed placements,
           BENCHMARKS.md "The physical model"; tests/test_physical_model.py).
-        - ``lean_com_margin=0.5``: the centre of mass 0.5 px past the pivot toward the lean, wall
-          leans included (the paper checks it for neighbour leans only, with no margin).
+        - ``lean_com_margin=1.0``: the centre of mass 1 px past the pivot toward the lean, wall
+          leans included (the paper checks it for neighbour leans only, with no margin). At 0.5 px,
+          optima sat on the row and a book leaning on a lying neighbour's corner rolled off it in
+          pymunk (5 of 160 ADMM placements with the finish, 1 of 100 MPCC ones; 1 / 0 at 1 px, with
+          no fewer verified: BENCHMARKS.md "ADMM under the physical rows").
         - ``wall_lean="contact"``: a wall lean's top corner within δ of the wall's face, not in a
           window t_w = 7 px wide (the physics' walls are faces at ±W_s/2).
         - ``solver_margin=1e-4``: solutions stay that far inside the verifier's lines, which solver
