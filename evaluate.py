@@ -35,7 +35,15 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_instance, verify
+from bookshelf_env import (
+    TEST_SEED_OFFSET,
+    TOLERANCE_PRESETS,
+    GeneratorConfig,
+    Instance,
+    Tolerances,
+    sample_instance,
+    verify,
+)
 from policies import available_policies, fitted_learner, make_policy, policy_spec, report
 from policies.cli import add_dataclass_arguments, dataclass_values
 from policies.registry import PolicySpec, add_spec, learner_artifact, learner_cache, takes_option
@@ -101,6 +109,14 @@ class Args:
             "Recorded in every result and part of its identity"
         },
     )
+    env: str = field(
+        default="v0",
+        metadata={
+            "help": "the verifier's version that judges every placement: v0 (BookPlace-v0, the default) "
+            "or v1 (BookPlace-v1: the verifier's ties settled, bookshelf_env.Tolerances.v1). Recorded in "
+            "every result and part of its identity; a policy's own verify calls (cascades, ranking) stay v0"
+        },
+    )
     summary_only: bool = field(
         default=False, metadata={"help": "no solving: summarise what results.jsonl in --out holds"}
     )
@@ -147,6 +163,8 @@ class Args:
                 )
         if self.model not in MODEL_PROFILES:
             raise ValueError(f"--model must be one of {MODEL_PROFILES}, got {self.model!r}")
+        if self.env not in TOLERANCE_PRESETS:
+            raise ValueError(f"--env must be one of {sorted(TOLERANCE_PRESETS)}, got {self.env!r}")
         if self.mpcc_strategy:
             from policies.pipelines import check_strategy
 
@@ -223,9 +241,17 @@ def load_thetas(path: Path, n_books: int | None = None) -> np.ndarray:
 # ---- running ---------------------------------------------------------------------------------
 
 
-def record(method: str, size: int, seed: int, inst: Instance, result: SolveResult, solver: str) -> dict:
-    """One results.jsonl record, with success decided by verify."""
-    verdict = verify(inst, result.placement) if result.placement is not None else None
+def record(
+    method: str,
+    size: int,
+    seed: int,
+    inst: Instance,
+    result: SolveResult,
+    solver: str,
+    tolerances: Tolerances | None = None,
+) -> dict:
+    """One results.jsonl record, with success decided by verify (with ``tolerances``; None: v0's)."""
+    verdict = verify(inst, result.placement, tolerances) if result.placement is not None else None
     return {
         "method": method,
         "data_size": size,
@@ -330,13 +356,14 @@ def _run_chunk(job: tuple[Args, PolicySpec, int, list[tuple[int, dict]], str]) -
     if spec.name not in available_policies():
         add_spec(spec)  # a worker process learns an entry registered by import path in the parent
     policy = policy_for(args, spec.name, size, identity)
+    tolerances = Tolerances.preset(args.env)
     out = []
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
-        rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver)
+        rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver, tolerances)
         if args.learner_path is not None and spec.needs_data:
             rec["learner_path"] = str(args.learner_path)
-        out.append({**rec, "model": args.model, "identity": identity})
+        out.append({**rec, "model": args.model, "env": env_id(args.env), "identity": identity})
     return out
 
 
@@ -345,8 +372,6 @@ def run_identity(args: Args, spec: PolicySpec) -> str:
     factory and learner, N, the verifier's tolerances, the env version and where the instances
     come from. A rerun into the same --out reuses a record only when its identity matches."""
     from dataclasses import asdict
-
-    from bookshelf_env import ENV_ID, Tolerances
 
     def name(target: Any) -> str | None:
         if target is None or isinstance(target, str):
@@ -358,8 +383,8 @@ def run_identity(args: Args, spec: PolicySpec) -> str:
         "factory": name(spec.factory),
         "learner": name(spec.learner),
         "n_books": args.n_books,
-        "tolerances": asdict(Tolerances()),
-        "env": ENV_ID,
+        "tolerances": asdict(Tolerances.preset(args.env)),
+        "env": env_id(args.env),
         "instances": str(args.theta_file) if args.theta_file is not None else "seeds",
         "training_data": str(args.data_dir / f"n{args.n_books}_mpcc") if spec.needs_data else None,
         "mpcc_strategy": args.mpcc_strategy if takes_option(spec.name, "mpcc_strategy") else None,
@@ -370,6 +395,13 @@ def run_identity(args: Args, spec: PolicySpec) -> str:
         what["learner_artifact"] = artifact_meta(args)["arrays_sha256"]
     blob = json.dumps(what, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def env_id(version: str) -> str:
+    """The env id whose verifier a ``--env`` version names ("v0" -> "BookPlace-v0")."""
+    from bookshelf_env import ENV_ID, ENV_ID_V1
+
+    return {"v0": ENV_ID, "v1": ENV_ID_V1}[version]
 
 
 def _key(rec: dict) -> tuple:
@@ -472,8 +504,9 @@ def run(args: Args) -> list[dict]:
 # ---- summary (the tables and figures are policies.report's) -------------------------------------
 
 
-def summary_header(model: str = "paper") -> str:
-    """The lines above summary.md's table: when, where, which commit, which command, which model."""
+def summary_header(model: str = "paper", env: str = "v0") -> str:
+    """The lines above summary.md's table: when, where, which commit, which command, which model and
+    which verifier."""
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
@@ -484,7 +517,8 @@ def summary_header(model: str = "paper") -> str:
         f"# Evaluation summary\n\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
         f"{platform.machine()}, {os.cpu_count()} cores, commit {commit or 'unknown'}\n\n"
         f"Command: `python {' '.join(sys.argv)}`\n\n"
-        f"Model rows: `{model}` (`--model`; `paper` is the paper's Table I setting).\n\n"
+        f"Model rows: `{model}` (`--model`; `paper` is the paper's Table I setting). "
+        f"Judged by {env_id(env)}'s verifier (`--env {env}`).\n\n"
     )
 
 
@@ -517,7 +551,7 @@ def _main(args: Args) -> None:
     else:
         records = run(args)
     rows = report.summarise(records, args.n_books)
-    table = report.write_summary(rows, args.out, summary_header(args.model))
+    table = report.write_summary(rows, args.out, summary_header(args.model, args.env))
     report.write_plots(records, args.out, args.n_books, args.pictures)
     print(table)
     print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and the figures (PNG and PDF)")

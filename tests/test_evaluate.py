@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import evaluate
 from bookshelf_env import Instance, verify
@@ -112,6 +113,28 @@ def test_a_rerun_with_another_n_or_setting_computes_new_records(tmp_path):
     assert sorted(r["mpcc_strategy"] is None for r in alias) == [False, False, True, True]
     evaluate.main([*base, "--overwrite"])
     assert len(_records(out / "results.jsonl")) == 2
+
+
+def test_env_v1_judges_with_v1s_verifier_as_new_records(tmp_path, capsys):
+    from bookshelf_env import Instance, Tolerances
+
+    out = tmp_path / "eval"
+    base = ["--methods", "constructive", "--n-test", "3", "--out", str(out), "--pictures", "0"]
+    evaluate.main(base)
+    evaluate.main([*base, "--env", "v1"])
+    records = _records(out / "results.jsonl")
+    v0 = [r for r in records if r["env"] == "BookPlace-v0"]
+    v1 = [r for r in records if r["env"] == "BookPlace-v1"]
+    assert len(v0) == len(v1) == 3
+    assert {r["identity"] for r in v0}.isdisjoint({r["identity"] for r in v1})
+    for rec in v1:
+        inst = Instance.from_dict(rec["instance"])
+        verdict = verify(inst, np.array(rec["placement"]), Tolerances.v1())
+        assert rec["verified_success"] == verdict.success
+    assert "BookPlace-v1" in (out / "summary.md").read_text()
+    with pytest.raises(SystemExit) as exc:
+        evaluate.main([*base, "--env", "v2"])
+    assert exc.value.code == 2 and "--env must be one of ['v0', 'v1']" in capsys.readouterr().err
 
 
 def _fit_knn(tmp_path, target="x"):
