@@ -117,6 +117,13 @@ class Args:
             "every result and part of its identity; a policy's own verify calls (cascades, ranking) stay v0"
         },
     )
+    reference: tuple[Path, ...] = field(
+        default=(),
+        metadata={
+            "help": "other evaluate.py --out folders whose verified records (same N, seed and Θ) count "
+            "toward each instance's best known objective, the reference of the summary's gap column"
+        },
+    )
     summary_only: bool = field(
         default=False, metadata={"help": "no solving: summarise what results.jsonl in --out holds"}
     )
@@ -436,6 +443,26 @@ def load_done(path: Path) -> dict[tuple, dict]:
     return done
 
 
+def reference_objectives(folders: tuple[Path, ...], records: list[dict]) -> dict[int, float]:
+    """seed -> the lowest verified objective the ``folders``' results.jsonl hold for the instances of
+    ``records`` (matched on N, seed and Θ, so another test set never counts).
+
+    Raises:
+        InputError: a folder without results.jsonl.
+    """
+    thetas = {(r["n_books"], r["seed"]): r["theta"] for r in records}
+    best: dict[int, float] = {}
+    for folder in folders:
+        path = Path(folder) / "results.jsonl"
+        if not path.exists():
+            raise InputError(f"--reference {folder}: no results.jsonl there (an evaluate.py --out folder)")
+        for rec in load_done(path).values():
+            same = thetas.get((rec["n_books"], rec["seed"])) == rec["theta"]
+            if same and rec["verified_success"] and rec.get("objective") is not None:
+                best[rec["seed"]] = min(best.get(rec["seed"], np.inf), float(rec["objective"]))
+    return best
+
+
 def run(args: Args) -> list[dict]:
     """Evaluate every (method, size) on the test set, appending to results.jsonl as it goes."""
     methods = args.methods or tuple(available_policies())
@@ -550,7 +577,7 @@ def _main(args: Args) -> None:
             raise InputError(f"no records in {args.out / 'results.jsonl'} to summarise")
     else:
         records = run(args)
-    rows = report.summarise(records, args.n_books)
+    rows = report.summarise(records, args.n_books, reference_objectives(args.reference, records))
     table = report.write_summary(rows, args.out, summary_header(args.model, args.env))
     report.write_plots(records, args.out, args.n_books, args.pictures)
     print(table)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import csv
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -119,6 +119,7 @@ SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
     ("max_time_ms", "max time [ms]"),
     ("avg_objective", "avg obj [px²]"),
     ("avg_cost", "avg cost [px²]"),
+    ("avg_gap", "avg gap to best known"),
     ("avg_trials", "avg trials"),
     ("solver", "solver"),
     ("paper_success", "paper: success"),
@@ -144,9 +145,37 @@ def _groups(records: list[dict]) -> list[tuple[str, int, list[dict]]]:
     return [(m, s, by[(m, s)]) for m, s in keys]
 
 
-def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
-    """One row per (method, data size). Times, objective and trials are over verified successes."""
+def best_known(
+    records: list[dict], reference: Mapping[int, float] | None = None, n_books: int = 3
+) -> dict[tuple[int, int], float]:
+    """The lowest verified objective per (N, seed) over ``records`` (every method and size) and
+    ``reference`` (seed -> objective at N = ``n_books``: labels from several starts, a long exact
+    solve)."""
+    best = {(n_books, int(k)): float(v) for k, v in (reference or {}).items() if np.isfinite(v)}
+    for r in records:
+        if r["verified_success"] and r.get("objective") is not None:
+            key = _seed_key(r, n_books)
+            best[key] = min(best.get(key, np.inf), float(r["objective"]))
+    return best
+
+
+def _seed_key(record: dict, n_books: int) -> tuple[int, int]:
+    return int(record.get("n_books", n_books)), int(record["seed"])
+
+
+def objective_gap(objective: float, best: float) -> float:
+    """The relative gap of a verified objective to the best known, (f − f*) / |f*| (MIP solvers'
+    convention; f* < 0 here, as f = displacement cost − Σ‖c‖² − …: 1 % is ≈ 85 px² of cost at N = 3)."""
+    return (objective - best) / max(abs(best), 1e-9)
+
+
+def summarise(
+    records: list[dict], n_books: int = 3, reference: Mapping[int, float] | None = None
+) -> list[dict]:
+    """One row per (method, data size). Times, objective, gap and trials are over verified successes;
+    the gap is to :func:`best_known` of all ``records`` and ``reference``."""
     order = available_policies()
+    best = best_known(records, reference, n_books)
     rows = []
     for method, size, recs in _groups(records):
         ok = [r for r in recs if r["verified_success"]]
@@ -179,6 +208,9 @@ def summarise(records: list[dict], n_books: int = 3) -> list[dict]:
                 "max_time_ms": stat(times, np.max, ".1f"),
                 "avg_objective": stat([r["objective"] for r in ok], np.mean, ".0f"),
                 "avg_cost": stat([r["cost"] for r in ok], np.mean, ".0f"),
+                "avg_gap": stat(
+                    [objective_gap(r["objective"], best[_seed_key(r, n_books)]) for r in ok], np.mean, ".2%"
+                ),
                 "avg_trials": stat([r["trials"] for r in ok], np.mean, ".2f"),
                 "solver": recs[0].get("solver", ""),
                 "paper_success": paper[0],

@@ -5,6 +5,7 @@ import pytest
 
 import evaluate
 from bookshelf_env import Instance, verify
+from policies import report
 
 FIELDS = {
     "method", "data_size", "seed", "theta", "instance", "placement", "verified_success",
@@ -135,6 +136,35 @@ def test_env_v1_judges_with_v1s_verifier_as_new_records(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         evaluate.main([*base, "--env", "v2"])
     assert exc.value.code == 2 and "--env must be one of ['v0', 'v1']" in capsys.readouterr().err
+
+
+def test_the_gap_column_counts_a_reference_runs_better_objectives(tmp_path, capsys):
+    base = ["--methods", "constructive", "--n-test", "3", "--pictures", "0"]
+    evaluate.main([*base, "--out", str(tmp_path / "a")])
+    assert "avg gap to best known" in (tmp_path / "a" / "summary.md").read_text()
+    row = _summary_rows(tmp_path / "a")[0]
+    assert row["avg_gap"] == "0.00%"  # the only method is its own best known
+    # a reference run whose records are 1 % better on the same instances
+    records = _records(tmp_path / "a" / "results.jsonl")
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    with open(ref / "results.jsonl", "w") as f:
+        for rec in records:
+            f.write(json.dumps({**rec, "method": "other", "objective": rec["objective"] * 1.01}) + "\n")
+    evaluate.main([*base, "--out", str(tmp_path / "a"), "--summary-only", "--reference", str(ref)])
+    ok = [r for r in records if r["verified_success"]]
+    expected = np.mean([report.objective_gap(r["objective"], 1.01 * r["objective"]) for r in ok])
+    assert _summary_rows(tmp_path / "a")[0]["avg_gap"] == f"{expected:.2%}"
+    with pytest.raises(SystemExit):
+        evaluate.main([*base, "--out", str(tmp_path / "a"), "--summary-only", "--reference", str(tmp_path)])
+    assert "no results.jsonl" in capsys.readouterr().err
+
+
+def _summary_rows(out):
+    import csv
+
+    with open(out / "summary.csv") as f:
+        return list(csv.DictReader(f))
 
 
 def _fit_knn(tmp_path, target="x"):

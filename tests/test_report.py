@@ -79,6 +79,20 @@ def test_the_summary_has_a_wilson_ci_beside_every_success_rate(tmp_path):
     assert (tmp_path / "summary.md").read_text().startswith("# header")
 
 
+def test_the_gap_is_to_the_lowest_verified_objective_of_any_method_or_the_reference():
+    records = _records()
+    best = report.best_known(records)
+    objective = records[0]["objective"]  # every verified record here places the same shelf
+    assert best == {(3, 0): objective, (3, 2): objective}  # seed 1 never verifies: no best known
+    rows = report.summarise(records)
+    assert {r["avg_gap"] for r in rows} == {"0.00%"}
+    better = {0: 1.01 * objective, 2: 1.01 * objective}  # f* < 0: 1 % lower
+    rows = report.summarise(records, reference=better)
+    gap = report.objective_gap(objective, 1.01 * objective)
+    assert gap == pytest.approx(0.01 / 1.01) and rows[0]["avg_gap"] == f"{gap:.2%}"
+    assert report.objective_gap(-90.0, -100.0) == pytest.approx(0.1)
+
+
 def test_the_report_writes_every_figure_as_png_and_pdf_with_failures_drawn(tmp_path):
     paths = report.write_plots(_records(), tmp_path, pictures=1)
     stems = {"success_vs_data", "solve_times", "shelves_knn_mpcc", "shelves_constructive",
