@@ -43,12 +43,11 @@ import numpy as np
 
 from bookshelf_env.generator import TEST_SEED_OFFSET
 from learners.base import file_sha256
+from learners.labels import COLUMNS, LABEL_POLICIES, LABELS, label_instance
+
+__all__ = ["COLUMNS", "LABEL_POLICIES", "LABELS", "label_instance"]  # row making lives in learners.labels
 
 FORMAT_VERSION = 2  # 2: the MPCC label's multipliers lam_x, lam_g per row (primal-dual warm starts)
-LABELS = ("mpcc", "miqp")
-# each label source is a policy of the composition layer: the MPCC from the manual guess, or the
-# full MIQP started from that MPCC's solution (policies.pipelines.StartedMIQP)
-LABEL_POLICIES = {"mpcc": "mpcc_manual", "miqp": "miqp_full"}
 BACKENDS = ("process", "ray")
 
 
@@ -174,99 +173,6 @@ def plan(config: GenerationConfig, directory: str | Path) -> list[ShardJob]:
     return jobs
 
 
-# ---- the worker side: solvers live once per process ----
-_SOLVERS: dict[str, Any] = {}
-
-
-def _solvers(label: str, miqp_time_limit: float, n_books: int) -> dict[str, Any]:
-    """The label policy (:data:`LABEL_POLICIES`) and the pinned QP that checks each label."""
-    if "pinned" not in _SOLVERS:
-        from solvers.pinned_qp import PinnedQP
-
-        _SOLVERS["pinned"] = PinnedQP()
-    key = (label, miqp_time_limit, n_books)
-    if key not in _SOLVERS:
-        from policies import make_policy
-
-        options = {"time_limit": miqp_time_limit} if label == "miqp" else {}
-        _SOLVERS[key] = make_policy(LABEL_POLICIES[label], n_books=n_books, **options)
-    return {"pinned": _SOLVERS["pinned"], "label": _SOLVERS[key]}
-
-
-def label_instance(
-    seed: int, n_books: int, label: str = "mpcc", miqp_time_limit: float = 60.0
-) -> dict[str, Any]:
-    """Generate and label the instance of ``seed``: one dataset row."""
-    from bookshelf_env import GeneratorConfig, sample_instance, verify
-
-    s = _solvers(label, miqp_time_limit, n_books)
-    instance = sample_instance(np.random.default_rng(seed), GeneratorConfig(n_books=n_books))
-    pinned = s["pinned"]
-    layout = pinned.binary_layout(instance)
-    n_vars = layout.model.layout.n_vars
-    start = time.perf_counter()
-    res = s["label"].solve(instance)
-    solve_time = time.perf_counter() - start
-    x = res.x if res.x is not None else np.full(n_vars, np.nan)
-    # the MPCC label's multipliers (NaN where the label has none, e.g. the MIQP's or a backend error)
-    n_g = _mpcc_rows(n_books)
-    lam_x = np.asarray(res.extras.get("lam_x", np.full(n_vars, np.nan)), dtype=float)
-    lam_g = np.asarray(res.extras.get("lam_g", np.full(n_g, np.nan)), dtype=float)
-    if label != "mpcc" or lam_x.shape != (n_vars,) or lam_g.shape != (n_g,):
-        lam_x, lam_g = np.full(n_vars, np.nan), np.full(n_g, np.nan)
-    if label == "miqp" and res.binaries is not None:
-        bits = res.binaries
-    elif res.x is not None:
-        bits = layout.encode(res.x)
-    else:
-        bits = np.zeros(layout.n_bits, dtype=np.int8)
-    placement = res.placement if res.placement is not None else np.full((n_books + 1, 3), np.nan)
-    verdict = verify(instance, res.placement) if res.placement is not None else None
-    qp = pinned.solve(instance, bits) if res.x is not None else None
-    return {
-        "seed": seed,
-        "theta": instance.theta,
-        "x": x,
-        "lam_x": lam_x,
-        "lam_g": lam_g,
-        "placement": placement,
-        "binaries": np.asarray(bits, dtype=np.int8),
-        "objective": np.nan if res.objective is None else res.objective,
-        "found": res.found,
-        "status": res.status,
-        "solve_time": solve_time,
-        "success": bool(verdict and verdict.success),
-        "feasible": bool(verdict and verdict.feasible),
-        "stable": bool(verdict and verdict.stable),
-        "violations": ",".join(sorted(verdict.kinds())) if verdict else "not_found",
-        "pinned_found": bool(qp and qp.found),
-        "pinned_objective": np.nan if qp is None or qp.objective is None else qp.objective,
-        "pinned_time": np.nan if qp is None else qp.wall_time,
-    }
-
-
-COLUMNS = (
-    "seed",
-    "theta",
-    "x",
-    "lam_x",
-    "lam_g",
-    "placement",
-    "binaries",
-    "objective",
-    "found",
-    "status",
-    "solve_time",
-    "success",
-    "feasible",
-    "stable",
-    "violations",
-    "pinned_found",
-    "pinned_objective",
-    "pinned_time",
-)
-
-
 def _sidecar_text(job: ShardJob, path: Path) -> str:
     """A shard's sidecar: what it holds and the SHA-256 of its bytes."""
     return json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": file_sha256(path)})
@@ -381,21 +287,6 @@ def _shard_status(job: ShardJob) -> str:
             _sidecar_text(job, path),
         )
     return "done"
-
-
-_N_ROWS: dict[int, int] = {}
-
-
-def _mpcc_rows(n_books: int) -> int:
-    """Rows of the MPCC's g for N (the length of lam_g): families A, C, E–L plus one per binary."""
-    if n_books not in _N_ROWS:
-        from solvers.model import FAMILIES, BookshelfModel
-
-        model = BookshelfModel(n_books)
-        rows = model.rows(np.zeros(model.layout.n_vars), np.ones(model.theta_size),
-                          [f for f in FAMILIES if f not in ("B", "D")])  # fmt: skip
-        _N_ROWS[n_books] = len(rows) + model.layout.n_binaries
-    return _N_ROWS[n_books]
 
 
 # ---- the driver ----
