@@ -2,6 +2,7 @@
 
     python train.py generate --n 5000 --out runs/data/n3_mpcc            # MPCC labels, 2 processes
     python train.py generate --n 200 --label miqp --out runs/data/n3_miqp  # full-MIQP labels (slow)
+    python train.py generate --n 1000 --label best --out runs/data/n3_best # best of several starts
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
     python train.py fit --learner knn --data runs/data/n3_mpcc --out runs/learners/knn_n3
     python train.py fit --learner coco --data runs/data/n3_mpcc --size 1000 --out runs/learners/coco_1000
@@ -39,7 +40,13 @@ class GenerateArgs:
         default=1000, metadata={"help": "rows (instances): seeds seed_start .. seed_start + n - 1"}
     )
     n_books: int = field(default=3, metadata={"help": "N stored books"})
-    label: str = field(default="mpcc", metadata={"help": "label source: mpcc (fast) or miqp (SCIP, slow)"})
+    label: str = field(
+        default="mpcc",
+        metadata={
+            "help": "label source: mpcc (fast), miqp (SCIP, slow) or best (the cheapest verified of "
+            "several starts: MPCC from the manual and constructive guesses, exact re-solve)"
+        },
+    )
     seed_start: int = field(default=0, metadata={"help": "first seed; training seeds stay below 1_000_000"})
     shard_size: int = field(default=50, metadata={"help": "rows per atomically written shard"})
     jobs: int = field(default=2, metadata={"help": "worker processes (or Ray CPUs)"})

@@ -8,7 +8,10 @@ feasible, stable, violation kinds) and the pinned QP of the label (found, object
 Labels: ``"mpcc"`` (default): the exact MPCC solved from the manual guess (IPOPT, tens of ms),
 mapped to modes and first-match sections; ``"miqp"``: the full MIQP with SCIP (about 1 s with its
 MPCC start, much more without). Which one gives feasible pinned QPs more often is measured in
-benchmarks/miqp_results.md.
+benchmarks/miqp_results.md. ``"best"``: several starts (:mod:`policies.best_of`), each judged by
+verify; the row holds the cheapest verified one, and its extra columns
+(:data:`learners.labels.BEST_COLUMNS`) which start won and every start's verdict, objective and
+time. Its spec has a ``"best"`` entry the others lack, so its datasets never mix with theirs.
 
 Storage: a directory with ``meta.json`` (format version, generator / model / grid / solver
 settings, seed range, shard size) and shards ``shard_<first seed>_<count>.npz``, each written to a
@@ -43,9 +46,10 @@ import numpy as np
 
 from bookshelf_env.generator import TEST_SEED_OFFSET
 from learners.base import file_sha256
-from learners.labels import COLUMNS, LABEL_POLICIES, LABELS, label_instance
+from learners.labels import BEST_COLUMNS, COLUMNS, LABEL_POLICIES, LABELS, columns_for, label_instance
 
-__all__ = ["COLUMNS", "LABEL_POLICIES", "LABELS", "label_instance"]  # row making lives in learners.labels
+# row making lives in learners.labels; the names stay importable from here
+__all__ = ["BEST_COLUMNS", "COLUMNS", "LABEL_POLICIES", "LABELS", "columns_for", "label_instance"]
 
 FORMAT_VERSION = 2  # 2: the MPCC label's multipliers lam_x, lam_g per row (primal-dual warm starts)
 BACKENDS = ("process", "ray")
@@ -72,7 +76,7 @@ class GenerationConfig:
 
     n: int = 1000  # rows (instances), seeds seed_start .. seed_start + n − 1
     n_books: int = 3  # N stored books
-    label: Literal["mpcc", "miqp"] = "mpcc"
+    label: Literal["mpcc", "miqp", "best"] = "mpcc"
     seed_start: int = 0
     shard_size: int = 50  # rows per shard file
     jobs: int = 2  # worker processes (or Ray CPUs)
@@ -134,6 +138,10 @@ class GenerationConfig:
         }
         if self.label == "miqp":
             spec["miqp"] = _jsonable(asdict(MIQPSettings(time_limit=self.miqp_time_limit)))
+        if self.label == "best":  # a key the other labels' specs lack: their datasets stay as they were
+            from policies.best_of import BestOfSettings
+
+            spec["best"] = _jsonable(BestOfSettings().spec())
         return spec
 
 
@@ -185,7 +193,7 @@ def solve_shard(job: ShardJob) -> tuple[str, int, float]:
         label_instance(seed, job.n_books, job.label, job.miqp_time_limit)
         for seed in range(job.first, job.first + job.count)
     ]
-    arrays = {c: np.array([r[c] for r in rows]) for c in COLUMNS}
+    arrays = {c: np.array([r[c] for r in rows]) for c in columns_for(job.label)}
     final = Path(job.directory) / job.name
     tmp = final.with_name(f".tmp-{os.getpid()}-{job.name}")
     with open(tmp, "wb") as fh:
@@ -242,6 +250,7 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
     path = Path(job.directory) / job.name
     if not path.exists():
         raise FileNotFoundError(f"{path} does not exist")
+    wanted = columns_for(job.label)
     side = _read_sidecar(job)
     if side is not None:
         digest = file_sha256(path)
@@ -251,10 +260,10 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
             )
     try:
         with np.load(path, allow_pickle=False) as data:
-            missing = [c for c in COLUMNS if c not in data.files]
+            missing = [c for c in wanted if c not in data.files]
             if missing:
                 raise CorruptShardError(path, f"columns {missing} are missing")
-            columns = {c: data[c] for c in COLUMNS}
+            columns = {c: data[c] for c in wanted}
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
         if isinstance(e, CorruptShardError):
             raise
@@ -264,7 +273,7 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
     if seeds.shape != want.shape or not np.array_equal(seeds, want):
         shown = f"{seeds[0]}..{seeds[-1]} ({len(seeds)} rows)" if seeds.size else "no rows"
         raise CorruptShardError(path, f"holds seeds {shown}, its name promises {job.first}..{want[-1]}")
-    bad = [c for c in COLUMNS if columns[c].shape[:1] != want.shape]
+    bad = [c for c in wanted if columns[c].shape[:1] != want.shape]
     if bad:
         raise CorruptShardError(path, f"columns {bad} do not have {job.count} rows")
     return columns
@@ -460,6 +469,11 @@ class Dataset:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
 
+    @property
+    def starts(self) -> tuple[str, ...]:
+        """A best-labelled dataset's starts, the order of its ``start_*`` columns (else empty)."""
+        return tuple(self.meta.get("spec", {}).get("best", {}).get("starts", ()))
+
     def solved(self, size: int | None = None) -> Any:
         """The first ``size`` (default: all) verify-successful rows by seed, as a training set.
 
@@ -512,7 +526,7 @@ def load(
         raise DatasetMismatchError(
             f"{directory / 'meta.json'} holds settings that are refused: {e}"
         ) from None
-    parts: dict[str, list[np.ndarray]] = {c: [] for c in COLUMNS}
+    parts: dict[str, list[np.ndarray]] = {c: [] for c in columns_for(cfg.label)}
     missing = []
     for job in plan(cfg, directory):
         path = directory / job.name
@@ -520,7 +534,7 @@ def load(
             missing.append(job.name)
             continue
         columns = read_shard(job)
-        for c in COLUMNS:
+        for c in parts:
             parts[c].append(columns[c])
     if missing and not allow_partial:
         raise DatasetMismatchError(
