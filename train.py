@@ -4,6 +4,7 @@
     python train.py generate --n 200 --label miqp --out runs/data/n3_miqp  # full-MIQP labels (slow)
     python train.py generate --n 1000 --label best --out runs/data/n3_best # best of several starts
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
+    python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray --ray-address auto  # ray start
     python train.py fit --learner knn --data runs/data/n3_mpcc --out runs/learners/knn_n3
     python train.py fit --learner coco --data runs/data/n3_mpcc --size 1000 --out runs/learners/coco_1000
     python train.py export-minari --data runs/data/n3_mpcc --dataset-id bookplace/n3-mpcc-v0
@@ -52,6 +53,10 @@ class GenerateArgs:
     jobs: int = field(default=2, metadata={"help": "worker processes (or Ray CPUs)"})
     backend: str = field(
         default="process", metadata={"help": "process (default) or ray (needs the cluster extra)"}
+    )
+    ray_address: str | None = field(
+        default=None,
+        metadata={"help": "with --backend ray: auto or host:port joins a running cluster (ray start)"},
     )
     miqp_time_limit: float = field(default=60.0, metadata={"help": "s per instance with --label miqp"})
     max_shards: int | None = field(default=None, metadata={"help": "stop after this many new shards"})
@@ -142,6 +147,7 @@ def generate(args: GenerateArgs) -> dict[str, Any]:
         shard_size=args.shard_size,
         jobs=args.jobs,
         backend=args.backend,
+        ray_address=args.ray_address,
         miqp_time_limit=args.miqp_time_limit,
         max_shards=args.max_shards,
         progress=not args.no_progress,

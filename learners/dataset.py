@@ -72,7 +72,8 @@ class CorruptShardError(DatasetMismatchError):
 
 @dataclass(frozen=True)
 class GenerationConfig:
-    """What to generate; everything except ``n``, ``jobs``, ``backend`` and ``max_shards`` is the spec."""
+    """What to generate; everything except ``n``, ``jobs``, ``backend``, ``ray_address``, ``max_shards``
+    and ``progress`` is the spec."""
 
     n: int = 1000  # rows (instances), seeds seed_start .. seed_start + n − 1
     n_books: int = 3  # N stored books
@@ -81,6 +82,9 @@ class GenerationConfig:
     shard_size: int = 50  # rows per shard file
     jobs: int = 2  # worker processes (or Ray CPUs)
     backend: Literal["process", "ray"] = "process"
+    # backend "ray" only: None starts a private local Ray with `jobs` CPUs (or joins $RAY_ADDRESS's
+    # cluster); "auto" or "host:port" joins a running cluster (`ray start`), whose CPUs then decide
+    ray_address: str | None = None
     miqp_time_limit: float = 60.0  # s, per instance when label == "miqp"
     max_shards: int | None = None  # stop after writing this many new shards (tests, budgets)
     progress: bool = True  # tqdm bar
@@ -101,6 +105,15 @@ class GenerationConfig:
             raise ValueError(f"GenerationConfig.label must be one of {LABELS}, got {self.label!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"GenerationConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.ray_address is not None and (not isinstance(self.ray_address, str) or not self.ray_address):
+            raise ValueError(
+                f"GenerationConfig.ray_address must be None or a non-empty str, got {self.ray_address!r}"
+            )
+        if self.ray_address is not None and self.backend != "ray":
+            raise ValueError(
+                f"GenerationConfig.ray_address ({self.ray_address!r}) needs backend='ray', "
+                f"got {self.backend!r}"
+            )
         if not np.isfinite(self.miqp_time_limit) or self.miqp_time_limit <= 0:
             raise ValueError(
                 f"GenerationConfig.miqp_time_limit must be positive, got {self.miqp_time_limit!r}"
@@ -367,8 +380,12 @@ def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[
                 "the ray backend needs Ray: pip install 'bookplace[cluster]' (or pip install ray)"
             ) from e
         started_here = not ray.is_initialized()
-        if started_here:
-            ray.init(num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
+        address = config.ray_address or os.environ.get("RAY_ADDRESS")
+        if started_here and address:  # a running cluster: num_cpus may not be given when joining one
+            ray.init(address=address, log_to_driver=False)
+        elif started_here:  # "local": a private instance, even when `ray start` runs on this machine
+            # (ray.init() would join that cluster and then refuse num_cpus)
+            ray.init(address="local", num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
         try:
             remote = ray.remote(num_cpus=1)(solve_shard)
             pending = [remote.remote(job) for job in todo]

@@ -103,6 +103,15 @@ def test_other_settings_or_version_fail_clearly(tmp_path):
         load(tmp_path)
 
 
+def test_a_ray_address_needs_the_ray_backend_and_a_name():
+    with pytest.raises(ValueError, match="needs backend='ray'"):
+        GenerationConfig(ray_address="auto")
+    with pytest.raises(ValueError, match="ray_address must be None or a non-empty str"):
+        GenerationConfig(backend="ray", ray_address="")
+    GenerationConfig(backend="ray", ray_address="auto")  # joins the cluster `ray start` runs
+    assert GenerationConfig(backend="ray", ray_address="auto").spec() == GenerationConfig().spec()
+
+
 def test_cli_rejects_bad_arguments_with_a_message(tmp_path):
     out = subprocess.run(
         [sys.executable, str(ROOT / "train.py"), "generate", "--n", "0", "--out", str(tmp_path)],
