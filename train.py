@@ -2,7 +2,9 @@
 
     python train.py generate --n 5000 --out runs/data/n3_mpcc            # MPCC labels, 2 processes
     python train.py generate --n 200 --label miqp --out runs/data/n3_miqp  # full-MIQP labels (slow)
+    python train.py generate --n 1000 --label best --out runs/data/n3_best # best of several starts
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
+    python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray --ray-address auto  # ray start
     python train.py fit --learner knn --data runs/data/n3_mpcc --out runs/learners/knn_n3
     python train.py fit --learner coco --data runs/data/n3_mpcc --size 1000 --out runs/learners/coco_1000
     python train.py export-minari --data runs/data/n3_mpcc --dataset-id bookplace/n3-mpcc-v0
@@ -39,12 +41,22 @@ class GenerateArgs:
         default=1000, metadata={"help": "rows (instances): seeds seed_start .. seed_start + n - 1"}
     )
     n_books: int = field(default=3, metadata={"help": "N stored books"})
-    label: str = field(default="mpcc", metadata={"help": "label source: mpcc (fast) or miqp (SCIP, slow)"})
+    label: str = field(
+        default="mpcc",
+        metadata={
+            "help": "label source: mpcc (fast), miqp (SCIP, slow) or best (the cheapest verified of "
+            "several starts: MPCC from the manual and constructive guesses, exact re-solve)"
+        },
+    )
     seed_start: int = field(default=0, metadata={"help": "first seed; training seeds stay below 1_000_000"})
     shard_size: int = field(default=50, metadata={"help": "rows per atomically written shard"})
     jobs: int = field(default=2, metadata={"help": "worker processes (or Ray CPUs)"})
     backend: str = field(
         default="process", metadata={"help": "process (default) or ray (needs the cluster extra)"}
+    )
+    ray_address: str | None = field(
+        default=None,
+        metadata={"help": "with --backend ray: auto or host:port joins a running cluster (ray start)"},
     )
     miqp_time_limit: float = field(default=60.0, metadata={"help": "s per instance with --label miqp"})
     max_shards: int | None = field(default=None, metadata={"help": "stop after this many new shards"})
@@ -135,6 +147,7 @@ def generate(args: GenerateArgs) -> dict[str, Any]:
         shard_size=args.shard_size,
         jobs=args.jobs,
         backend=args.backend,
+        ray_address=args.ray_address,
         miqp_time_limit=args.miqp_time_limit,
         max_shards=args.max_shards,
         progress=not args.no_progress,

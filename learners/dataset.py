@@ -8,7 +8,10 @@ feasible, stable, violation kinds) and the pinned QP of the label (found, object
 Labels: ``"mpcc"`` (default): the exact MPCC solved from the manual guess (IPOPT, tens of ms),
 mapped to modes and first-match sections; ``"miqp"``: the full MIQP with SCIP (about 1 s with its
 MPCC start, much more without). Which one gives feasible pinned QPs more often is measured in
-benchmarks/miqp_results.md.
+benchmarks/miqp_results.md. ``"best"``: several starts (:mod:`policies.best_of`), each judged by
+verify; the row holds the cheapest verified one, and its extra columns
+(:data:`learners.labels.BEST_COLUMNS`) which start won and every start's verdict, objective and
+time. Its spec has a ``"best"`` entry the others lack, so its datasets never mix with theirs.
 
 Storage: a directory with ``meta.json`` (format version, generator / model / grid / solver
 settings, seed range, shard size) and shards ``shard_<first seed>_<count>.npz``, each written to a
@@ -43,12 +46,12 @@ import numpy as np
 
 from bookshelf_env.generator import TEST_SEED_OFFSET
 from learners.base import file_sha256
+from learners.labels import BEST_COLUMNS, COLUMNS, LABEL_POLICIES, LABELS, columns_for, label_instance
+
+# row making lives in learners.labels; the names stay importable from here
+__all__ = ["BEST_COLUMNS", "COLUMNS", "LABEL_POLICIES", "LABELS", "columns_for", "label_instance"]
 
 FORMAT_VERSION = 2  # 2: the MPCC label's multipliers lam_x, lam_g per row (primal-dual warm starts)
-LABELS = ("mpcc", "miqp")
-# each label source is a policy of the composition layer: the MPCC from the manual guess, or the
-# full MIQP started from that MPCC's solution (policies.pipelines.StartedMIQP)
-LABEL_POLICIES = {"mpcc": "mpcc_manual", "miqp": "miqp_full"}
 BACKENDS = ("process", "ray")
 
 
@@ -69,15 +72,19 @@ class CorruptShardError(DatasetMismatchError):
 
 @dataclass(frozen=True)
 class GenerationConfig:
-    """What to generate; everything except ``n``, ``jobs``, ``backend`` and ``max_shards`` is the spec."""
+    """What to generate; everything except ``n``, ``jobs``, ``backend``, ``ray_address``, ``max_shards``
+    and ``progress`` is the spec."""
 
     n: int = 1000  # rows (instances), seeds seed_start .. seed_start + n − 1
     n_books: int = 3  # N stored books
-    label: Literal["mpcc", "miqp"] = "mpcc"
+    label: Literal["mpcc", "miqp", "best"] = "mpcc"
     seed_start: int = 0
     shard_size: int = 50  # rows per shard file
     jobs: int = 2  # worker processes (or Ray CPUs)
     backend: Literal["process", "ray"] = "process"
+    # backend "ray" only: None starts a private local Ray with `jobs` CPUs (or joins $RAY_ADDRESS's
+    # cluster); "auto" or "host:port" joins a running cluster (`ray start`), whose CPUs then decide
+    ray_address: str | None = None
     miqp_time_limit: float = 60.0  # s, per instance when label == "miqp"
     max_shards: int | None = None  # stop after writing this many new shards (tests, budgets)
     progress: bool = True  # tqdm bar
@@ -98,6 +105,15 @@ class GenerationConfig:
             raise ValueError(f"GenerationConfig.label must be one of {LABELS}, got {self.label!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"GenerationConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.ray_address is not None and (not isinstance(self.ray_address, str) or not self.ray_address):
+            raise ValueError(
+                f"GenerationConfig.ray_address must be None or a non-empty str, got {self.ray_address!r}"
+            )
+        if self.ray_address is not None and self.backend != "ray":
+            raise ValueError(
+                f"GenerationConfig.ray_address ({self.ray_address!r}) needs backend='ray', "
+                f"got {self.backend!r}"
+            )
         if not np.isfinite(self.miqp_time_limit) or self.miqp_time_limit <= 0:
             raise ValueError(
                 f"GenerationConfig.miqp_time_limit must be positive, got {self.miqp_time_limit!r}"
@@ -135,6 +151,10 @@ class GenerationConfig:
         }
         if self.label == "miqp":
             spec["miqp"] = _jsonable(asdict(MIQPSettings(time_limit=self.miqp_time_limit)))
+        if self.label == "best":  # a key the other labels' specs lack: their datasets stay as they were
+            from policies.best_of import BestOfSettings
+
+            spec["best"] = _jsonable(BestOfSettings().spec())
         return spec
 
 
@@ -174,99 +194,6 @@ def plan(config: GenerationConfig, directory: str | Path) -> list[ShardJob]:
     return jobs
 
 
-# ---- the worker side: solvers live once per process ----
-_SOLVERS: dict[str, Any] = {}
-
-
-def _solvers(label: str, miqp_time_limit: float, n_books: int) -> dict[str, Any]:
-    """The label policy (:data:`LABEL_POLICIES`) and the pinned QP that checks each label."""
-    if "pinned" not in _SOLVERS:
-        from solvers.pinned_qp import PinnedQP
-
-        _SOLVERS["pinned"] = PinnedQP()
-    key = (label, miqp_time_limit, n_books)
-    if key not in _SOLVERS:
-        from policies import make_policy
-
-        options = {"time_limit": miqp_time_limit} if label == "miqp" else {}
-        _SOLVERS[key] = make_policy(LABEL_POLICIES[label], n_books=n_books, **options)
-    return {"pinned": _SOLVERS["pinned"], "label": _SOLVERS[key]}
-
-
-def label_instance(
-    seed: int, n_books: int, label: str = "mpcc", miqp_time_limit: float = 60.0
-) -> dict[str, Any]:
-    """Generate and label the instance of ``seed``: one dataset row."""
-    from bookshelf_env import GeneratorConfig, sample_instance, verify
-
-    s = _solvers(label, miqp_time_limit, n_books)
-    instance = sample_instance(np.random.default_rng(seed), GeneratorConfig(n_books=n_books))
-    pinned = s["pinned"]
-    layout = pinned.binary_layout(instance)
-    n_vars = layout.model.layout.n_vars
-    start = time.perf_counter()
-    res = s["label"].solve(instance)
-    solve_time = time.perf_counter() - start
-    x = res.x if res.x is not None else np.full(n_vars, np.nan)
-    # the MPCC label's multipliers (NaN where the label has none, e.g. the MIQP's or a backend error)
-    n_g = _mpcc_rows(n_books)
-    lam_x = np.asarray(res.extras.get("lam_x", np.full(n_vars, np.nan)), dtype=float)
-    lam_g = np.asarray(res.extras.get("lam_g", np.full(n_g, np.nan)), dtype=float)
-    if label != "mpcc" or lam_x.shape != (n_vars,) or lam_g.shape != (n_g,):
-        lam_x, lam_g = np.full(n_vars, np.nan), np.full(n_g, np.nan)
-    if label == "miqp" and res.binaries is not None:
-        bits = res.binaries
-    elif res.x is not None:
-        bits = layout.encode(res.x)
-    else:
-        bits = np.zeros(layout.n_bits, dtype=np.int8)
-    placement = res.placement if res.placement is not None else np.full((n_books + 1, 3), np.nan)
-    verdict = verify(instance, res.placement) if res.placement is not None else None
-    qp = pinned.solve(instance, bits) if res.x is not None else None
-    return {
-        "seed": seed,
-        "theta": instance.theta,
-        "x": x,
-        "lam_x": lam_x,
-        "lam_g": lam_g,
-        "placement": placement,
-        "binaries": np.asarray(bits, dtype=np.int8),
-        "objective": np.nan if res.objective is None else res.objective,
-        "found": res.found,
-        "status": res.status,
-        "solve_time": solve_time,
-        "success": bool(verdict and verdict.success),
-        "feasible": bool(verdict and verdict.feasible),
-        "stable": bool(verdict and verdict.stable),
-        "violations": ",".join(sorted(verdict.kinds())) if verdict else "not_found",
-        "pinned_found": bool(qp and qp.found),
-        "pinned_objective": np.nan if qp is None or qp.objective is None else qp.objective,
-        "pinned_time": np.nan if qp is None else qp.wall_time,
-    }
-
-
-COLUMNS = (
-    "seed",
-    "theta",
-    "x",
-    "lam_x",
-    "lam_g",
-    "placement",
-    "binaries",
-    "objective",
-    "found",
-    "status",
-    "solve_time",
-    "success",
-    "feasible",
-    "stable",
-    "violations",
-    "pinned_found",
-    "pinned_objective",
-    "pinned_time",
-)
-
-
 def _sidecar_text(job: ShardJob, path: Path) -> str:
     """A shard's sidecar: what it holds and the SHA-256 of its bytes."""
     return json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": file_sha256(path)})
@@ -279,7 +206,7 @@ def solve_shard(job: ShardJob) -> tuple[str, int, float]:
         label_instance(seed, job.n_books, job.label, job.miqp_time_limit)
         for seed in range(job.first, job.first + job.count)
     ]
-    arrays = {c: np.array([r[c] for r in rows]) for c in COLUMNS}
+    arrays = {c: np.array([r[c] for r in rows]) for c in columns_for(job.label)}
     final = Path(job.directory) / job.name
     tmp = final.with_name(f".tmp-{os.getpid()}-{job.name}")
     with open(tmp, "wb") as fh:
@@ -336,6 +263,7 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
     path = Path(job.directory) / job.name
     if not path.exists():
         raise FileNotFoundError(f"{path} does not exist")
+    wanted = columns_for(job.label)
     side = _read_sidecar(job)
     if side is not None:
         digest = file_sha256(path)
@@ -345,10 +273,10 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
             )
     try:
         with np.load(path, allow_pickle=False) as data:
-            missing = [c for c in COLUMNS if c not in data.files]
+            missing = [c for c in wanted if c not in data.files]
             if missing:
                 raise CorruptShardError(path, f"columns {missing} are missing")
-            columns = {c: data[c] for c in COLUMNS}
+            columns = {c: data[c] for c in wanted}
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
         if isinstance(e, CorruptShardError):
             raise
@@ -358,7 +286,7 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
     if seeds.shape != want.shape or not np.array_equal(seeds, want):
         shown = f"{seeds[0]}..{seeds[-1]} ({len(seeds)} rows)" if seeds.size else "no rows"
         raise CorruptShardError(path, f"holds seeds {shown}, its name promises {job.first}..{want[-1]}")
-    bad = [c for c in COLUMNS if columns[c].shape[:1] != want.shape]
+    bad = [c for c in wanted if columns[c].shape[:1] != want.shape]
     if bad:
         raise CorruptShardError(path, f"columns {bad} do not have {job.count} rows")
     return columns
@@ -381,21 +309,6 @@ def _shard_status(job: ShardJob) -> str:
             _sidecar_text(job, path),
         )
     return "done"
-
-
-_N_ROWS: dict[int, int] = {}
-
-
-def _mpcc_rows(n_books: int) -> int:
-    """Rows of the MPCC's g for N (the length of lam_g): families A, C, E–L plus one per binary."""
-    if n_books not in _N_ROWS:
-        from solvers.model import FAMILIES, BookshelfModel
-
-        model = BookshelfModel(n_books)
-        rows = model.rows(np.zeros(model.layout.n_vars), np.ones(model.theta_size),
-                          [f for f in FAMILIES if f not in ("B", "D")])  # fmt: skip
-        _N_ROWS[n_books] = len(rows) + model.layout.n_binaries
-    return _N_ROWS[n_books]
 
 
 # ---- the driver ----
@@ -467,8 +380,12 @@ def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[
                 "the ray backend needs Ray: pip install 'bookplace[cluster]' (or pip install ray)"
             ) from e
         started_here = not ray.is_initialized()
-        if started_here:
-            ray.init(num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
+        address = config.ray_address or os.environ.get("RAY_ADDRESS")
+        if started_here and address:  # a running cluster: num_cpus may not be given when joining one
+            ray.init(address=address, log_to_driver=False)
+        elif started_here:  # "local": a private instance, even when `ray start` runs on this machine
+            # (ray.init() would join that cluster and then refuse num_cpus)
+            ray.init(address="local", num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
         try:
             remote = ray.remote(num_cpus=1)(solve_shard)
             pending = [remote.remote(job) for job in todo]
@@ -569,6 +486,11 @@ class Dataset:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
 
+    @property
+    def starts(self) -> tuple[str, ...]:
+        """A best-labelled dataset's starts, the order of its ``start_*`` columns (else empty)."""
+        return tuple(self.meta.get("spec", {}).get("best", {}).get("starts", ()))
+
     def solved(self, size: int | None = None) -> Any:
         """The first ``size`` (default: all) verify-successful rows by seed, as a training set.
 
@@ -621,7 +543,7 @@ def load(
         raise DatasetMismatchError(
             f"{directory / 'meta.json'} holds settings that are refused: {e}"
         ) from None
-    parts: dict[str, list[np.ndarray]] = {c: [] for c in COLUMNS}
+    parts: dict[str, list[np.ndarray]] = {c: [] for c in columns_for(cfg.label)}
     missing = []
     for job in plan(cfg, directory):
         path = directory / job.name
@@ -629,7 +551,7 @@ def load(
             missing.append(job.name)
             continue
         columns = read_shard(job)
-        for c in COLUMNS:
+        for c in parts:
             parts[c].append(columns[c])
     if missing and not allow_partial:
         raise DatasetMismatchError(
