@@ -117,6 +117,14 @@ class Args:
             "every result and part of its identity; a policy's own verify calls (cascades, ranking) stay v0"
         },
     )
+    label: str = field(
+        default="mpcc",
+        metadata={
+            "help": "training labels of the data-driven methods: mpcc (the manual-guess MPCC, the paper's) "
+            "or best (the cheapest verified of several starts, train.py generate --label best); cached "
+            "in <data-dir>/n<N>_<label>"
+        },
+    )
     reference: tuple[Path, ...] = field(
         default=(),
         metadata={
@@ -170,6 +178,8 @@ class Args:
                 )
         if self.model not in MODEL_PROFILES:
             raise ValueError(f"--model must be one of {MODEL_PROFILES}, got {self.model!r}")
+        if self.label not in ("mpcc", "best"):
+            raise ValueError(f"--label must be mpcc or best, got {self.label!r}")
         if self.env not in TOLERANCE_PRESETS:
             raise ValueError(f"--env must be one of {sorted(TOLERANCE_PRESETS)}, got {self.env!r}")
         if self.mpcc_strategy:
@@ -291,11 +301,16 @@ CHUNK = 5  # instances per unit of work: the granularity of progress and of resu
 _POLICIES: dict[tuple[str, int, str], Any] = {}
 
 
+def training_dir(args: Args) -> Path:
+    """Where the training data of N and ``--label`` are cached (``<data-dir>/n3_mpcc``, ...)."""
+    return args.data_dir / f"n{args.n_books}_{args.label}"
+
+
 def training_data(args: Args, size: int):
-    """The first ``size`` solved rows of the cached MPCC-labelled dataset of N (labelled on demand)."""
+    """The first ``size`` solved rows of the cached dataset of N and ``--label`` (labelled on demand)."""
     from learners.dataset import solved_training_set
 
-    return solved_training_set(args.data_dir / f"n{args.n_books}_mpcc", size, args.n_books, args.jobs)
+    return solved_training_set(training_dir(args), size, args.n_books, args.jobs, args.label)
 
 
 def artifact_meta(args: Args) -> dict[str, Any]:
@@ -345,7 +360,9 @@ def policy_for(args: Args, method: str, size: int, identity: str):
         elif spec.needs_data:
             # a cached artifact is loaded (an old pickle one refitted, never read); the training
             # data are labelled only when a fit is needed
-            path = learner_cache(method, args.data_dir / "learners", args.n_books, size)
+            # the paper's MPCC labels keep the cache folder they always had; other labels get their own
+            root = args.data_dir / "learners" / ("" if args.label == "mpcc" else args.label)
+            path = learner_cache(method, root, args.n_books, size)
             learner = fitted_learner(
                 method, lambda: training_data(args, size), path, n_books=args.n_books, refit_legacy=True
             )
@@ -393,7 +410,7 @@ def run_identity(args: Args, spec: PolicySpec) -> str:
         "tolerances": asdict(Tolerances.preset(args.env)),
         "env": env_id(args.env),
         "instances": str(args.theta_file) if args.theta_file is not None else "seeds",
-        "training_data": str(args.data_dir / f"n{args.n_books}_mpcc") if spec.needs_data else None,
+        "training_data": str(training_dir(args)) if spec.needs_data else None,
         "mpcc_strategy": args.mpcc_strategy if takes_option(spec.name, "mpcc_strategy") else None,
         "model": asdict(ModelConfig.profile(args.model)),
     }

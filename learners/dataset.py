@@ -563,8 +563,11 @@ def load(
     return Dataset(columns, meta)
 
 
-def solved_training_set(directory: str | Path, size: int, n_books: int = 3, jobs: int = 1) -> Dataset:
-    """The first ``size`` verified-successful rows (by seed) of an MPCC-labelled dataset in ``directory``.
+def solved_training_set(
+    directory: str | Path, size: int, n_books: int = 3, jobs: int = 1, label: str = "mpcc"
+) -> Dataset:
+    """The first ``size`` verified-successful rows (by seed) of a dataset in ``directory`` labelled
+    by ``label`` (:data:`LABELS`; "mpcc", the paper's, by default).
 
     Data size counts solved training instances, as in the paper. Missing rows are labelled
     (resumably) until ``size`` solved ones exist: each round re-estimates the solved rate from what
@@ -582,7 +585,7 @@ def solved_training_set(directory: str | Path, size: int, n_books: int = 3, jobs
             break
         n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
         print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
-        generate(GenerationConfig(n=n, n_books=n_books, jobs=jobs, shard_size=shard), directory)
+        generate(GenerationConfig(n=n, n_books=n_books, label=label, jobs=jobs, shard_size=shard), directory)
     train = load(directory, allow_partial=True).solved(size)
     if len(train.theta) < size:
         raise RuntimeError(f"{directory} yields only {len(train.theta)} solved rows, fewer than {size}")

@@ -160,6 +160,20 @@ def test_the_gap_column_counts_a_reference_runs_better_objectives(tmp_path, caps
     assert "no results.jsonl" in capsys.readouterr().err
 
 
+def test_label_best_trains_on_its_own_dataset_as_new_records(tmp_path):
+    from learners.dataset import load
+
+    data = tmp_path / "data"
+    base = ["--methods", "knn_exact", "--sizes", "2", "--n-test", "2", "--pictures", "0", "--jobs", "1",
+            "--data-dir", str(data), "--out", str(tmp_path / "out")]  # fmt: skip
+    evaluate.main([*base, "--label", "best"])
+    best = load(data / "n3_best")
+    assert "label_start" in best.columns and best["success"].sum() >= 2
+    assert not (data / "n3_mpcc").exists()
+    records = _records(tmp_path / "out" / "results.jsonl")
+    assert len(records) == 2 and all(r["verified_success"] for r in records)
+
+
 def _summary_rows(out):
     import csv
 
