@@ -251,7 +251,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = cls(**values)
         {"generate": generate, "fit": fit, "export-minari": export_minari}[ns.command](args)
-    except (ValueError, FileNotFoundError) as e:  # bad settings or paths: a message, no traceback
+    # bad settings or paths, or a missing optional extra (Ray, Minari): a message, no traceback
+    except (ValueError, FileNotFoundError, ImportError) as e:
         print(f"train.py {ns.command}: {e}", file=sys.stderr)
         return 2
     return 0

@@ -24,3 +24,13 @@ def test_fit_writes_an_artifact_that_loads_and_refuses_another_n(tmp_path):
 def test_fit_refuses_bad_arguments_with_a_message(tmp_path, capsys):
     assert train.main(["fit", "--learner", "svm"]) == 2
     assert "--learner" in capsys.readouterr().err
+
+
+def test_the_ray_backend_without_ray_is_a_message_not_a_traceback(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    argv = ["generate", "--n", "2", "--shard-size", "2", "--backend", "ray", "--no-progress", "--out",
+            str(tmp_path / "d")]  # fmt: skip
+    assert train.main(argv) == 2
+    assert "pip install 'bookplace[cluster]'" in capsys.readouterr().err
