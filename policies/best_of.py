@@ -132,13 +132,13 @@ class ExactFromPlacement:
     from. :class:`solvers.exact.ExactResolver` itself takes a model vector only."""
 
     def __init__(self, resolver: Any) -> None:
-        self.resolver = resolver
+        self.solver = resolver
 
     def solve(self, instance: Instance, guess: Any, trial: int = 1) -> SolveResult:
         from solvers.guesses import initial_guess_vector
 
-        x = initial_guess_vector(self.resolver.model_for(instance), instance, guess)
-        return self.resolver.solve(instance, x, trial=trial)
+        x = initial_guess_vector(self.solver.model_for(instance), instance, guess)
+        return self.solver.solve(instance, x, trial=trial)
 
 
 def start_policy(name: str, n_books: int = 3) -> SolverPolicy:
@@ -181,6 +181,11 @@ class BestOfStarts:
     @property
     def needs_before_scene(self) -> bool:
         return "mpcc_manual" in self.settings.starts
+
+    @property
+    def policies(self) -> list[SolverPolicy]:
+        """Every start's policy, built now (so ``make_policy(model=)`` reaches their solver leaves)."""
+        return [self.policy(name) for name in self.settings.starts]
 
     def policy(self, name: str) -> SolverPolicy:
         if name not in self._policies:

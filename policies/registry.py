@@ -264,7 +264,7 @@ def make_policy(
 
 # the attributes through which the composites of policies.pipelines and SolverPolicy hold solvers
 _PARTS = ("solver", "first", "second", "miqp", "pinned", "mpcc")
-_PART_LISTS = ("leaves", "fallback", "then")
+_PART_LISTS = ("leaves", "fallback", "then", "policies")
 
 
 def solver_leaves(policy: Any) -> list[Any]:

@@ -194,3 +194,13 @@ def test_the_ray_backend_writes_the_same_best_rows(datasets, tmp_path):
     np.testing.assert_array_equal(a["label_start"], b["label_start"])
     np.testing.assert_array_equal(a["start_success"], b["start_success"])
     np.testing.assert_allclose(a["objective"], b["objective"], rtol=1e-6)
+
+
+def test_best_of_starts_is_a_method_whose_every_solver_gets_the_model():
+    from policies import make_policy
+    from policies.registry import policy_spec, solver_leaves
+
+    assert policy_spec("best_of_starts").needs_before_scene
+    leaves = solver_leaves(make_policy("best_of_starts", model="physical"))
+    assert {type(leaf).__name__ for leaf in leaves} == {"MPCCSolver", "ExactResolver"}
+    assert all(leaf.model_config.profile_name == "physical" for leaf in leaves)

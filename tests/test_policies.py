@@ -18,7 +18,7 @@ from policies import (
 from solvers.result import SolveResult
 
 FAST_NO_DATA = ["constructive", "mpcc_zero", "mpcc_manual", "mpcc_constructive"]
-SLOW_NO_DATA = ["admm", "bonmin", "miqp_full", "miqp_full_exact"]
+SLOW_NO_DATA = ["admm", "admm_finish", "best_of_starts", "bonmin", "miqp_full", "miqp_full_exact"]
 
 
 def _records(path):
