@@ -87,9 +87,10 @@ def test_a_lean_on_a_lying_neighbours_floor_corner_is_paper_feasible_physically_
 
 
 def test_a_lean_on_a_lying_neighbours_top_corner_is_physically_feasible_and_stands():
-    # 0.26 rad: the statics need 0.2× pymunk's floor friction; at 0.3 rad (0.71×) pymunk lets it
-    # slide, and the rows with μ = 0.04 refuse it (test_friction_rows_refuse_...)
-    inst = _scene(LYING, LYING_POSE, _pose_from_pivot(_pivot_under_lying_top_corner(0.26), 0.26))
+    # 0.27 rad: the centre past the pivot by the 1 px margin (at 0.26 rad, where the statics need
+    # 0.2× pymunk's floor friction, only 0.6 px), within μ = 0.04's friction rows (they refuse
+    # 0.28 rad and more); at 0.3 rad (0.71×) pymunk lets it slide (test_friction_rows_refuse_...)
+    inst = _scene(LYING, LYING_POSE, _pose_from_pivot(_pivot_under_lying_top_corner(0.27), 0.27))
     v = _corners(inst)
     physical = BookshelfModel(3, ModelConfig.physical())
     x_face = _x(physical, inst, (v[1, 2], v[1, 3]))
