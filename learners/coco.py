@@ -27,6 +27,7 @@ from __future__ import annotations
 import copy
 import os
 import pickle
+import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -261,6 +262,7 @@ class CoCoProposer:
 
             epochs = tqdm(epochs, desc="coco epochs", unit="epoch", initial=first, total=cfg.epochs)
         for done, epoch in enumerate(epochs, start=1):
+            began = time.perf_counter()
             net.train()
             perm = torch.as_tensor(train)[torch.randperm(len(train), generator=gen)]
             total = 0.0
@@ -283,6 +285,7 @@ class CoCoProposer:
                     best_loss, best_state, stale = val_loss, copy.deepcopy(net.state_dict()), 0
                 else:
                     stale += 1
+            record["seconds"] = time.perf_counter() - began  # the epoch's wall clock, validation included
             self.history_.append(record)
             if checkpoint is not None:
                 _save_checkpoint(

@@ -104,7 +104,12 @@ def test_an_interrupted_coco_fit_resumes_to_the_same_network(tmp_path):
     assert len(part.history_) == 2 and checkpoint.exists()
     resumed = CoCoProposer(config).fit(train, checkpoint=checkpoint)
     assert [h["epoch"] for h in resumed.history_] == list(range(5))
-    assert resumed.history_ == whole.history_
+
+    def losses(history):  # the epochs' wall clocks differ between runs, nothing else may
+        return [{k: v for k, v in h.items() if k != "seconds"} for h in history]
+
+    assert losses(resumed.history_) == losses(whole.history_)
+    assert all(h["seconds"] > 0 for h in resumed.history_)
     np.testing.assert_array_equal(resumed.scores(data.theta[0]), whole.scores(data.theta[0]))
     with pytest.raises(ValueError, match="other data or settings"):
         CoCoProposer(CoCoConfig(hidden=32, epochs=6, patience=50, batch_size=8)).fit(
