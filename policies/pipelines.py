@@ -231,9 +231,9 @@ def mpcc_constructive(
     return mpcc_policy(mpcc_strategy, shelf, proposer=ConstructiveProposer(shelf), k=1)
 
 
-def admm(*, n_books: int, data: Any = None, learner: Any = None, finish: bool = False) -> SolverPolicy:
+def admm(*, n_books: int, data: Any = None, learner: Any = None, finish: bool | None = None) -> SolverPolicy:
     """ADMM of formulation.md §7 from the manual guess; ``finish``: ours, the fixed-mode NLP solve
-    when the loop stops unconverged (solvers/admm.py)."""
+    when the loop stops unconverged (solvers/admm.py; None: with the physical rows only)."""
     from solvers.admm import ADMMSettings, ADMMSolver
 
     return SolverPolicy(ADMMSolver(ADMMSettings(finish=finish)), guess="manual", shelf=shelf_for(n_books))

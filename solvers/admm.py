@@ -34,7 +34,9 @@ x₂ (``extras["last_placement"]`` when not found).
 A block that fails (SCIP error or no incumbent, IPOPT without a finite point) ends the run with
 found=False and a status naming the block.
 
-Finish (``ADMMSettings.finish``, ours, off by default as in the paper): when the loop stops without
+Finish (``ADMMSettings.finish``, ours; by default on exactly when the model's lean contacts are
+equalities, ``ModelConfig.lean_support == "contact"`` (the physical profile), so the paper's rows run
+the paper's ADMM): when the loop stops without
 converging but with an iterate x₂, the NLP block is solved once more with the consensus weight off
 and z fixed to x₂'s modes (the largest z of each book), from x₂: the exact MIBLP with those modes.
 Its point is the answer when IPOPT solved and the exact rows hold within ``exact_tol`` (status
@@ -86,7 +88,9 @@ class ADMMSettings:
     exact_tol: float | None = 1e-3  # ... and x2 with z rounded violates no exact row A–L by more (None: off)
     miqp_gap: float = 0.0  # SCIP limits/gap; > 0 lets SCIP stop at the previous incumbent (measured: stalls)
     nlp_mode_sums: bool = False  # add G's Σz = 1 rows to the NLP block (not in the paper's split)
-    finish: bool = False  # unconverged: the NLP block once more with x2's modes fixed (module docstring)
+    # unconverged: the NLP block once more with x2's modes fixed (module docstring); None: on with the
+    # physical rows' equality lean contacts (lean_support == "contact"), off with the paper's rows
+    finish: bool | None = None
     time_limit: float = 60.0  # s, wall clock of a whole solve call: no block starts after it
     miqp_time_limit: float = 10.0  # s per SCIP solve (less when the call's time is running out)
     nlp_time_limit: float = 10.0  # s per IPOPT solve
@@ -115,6 +119,8 @@ class ADMMSettings:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"ADMMSettings.{name} must be an int >= 1, got {value!r}")
         for name in ("nlp_mode_sums", "finish"):
+            if name == "finish" and self.finish is None:
+                continue
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"ADMMSettings.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("scip_params", "ipopt_options"):
@@ -396,6 +402,13 @@ class ADMMSolver:
         """The MIBLP this solver uses for the instance's N and shelf."""
         return self._build(instance).model
 
+    @property
+    def finishes(self) -> bool:
+        """Whether an unconverged run ends with the fixed-mode NLP solve (``ADMMSettings.finish``)."""
+        if self.settings.finish is None:
+            return self.model_config.lean_support == "contact"
+        return self.settings.finish
+
     def solve(self, instance: Instance, guess: Guess = "manual", trial: int = 1) -> SolveResult:
         """Run ADMM from ``guess`` (seeds the NLP block); hitting the cap gives found=False.
 
@@ -471,7 +484,7 @@ class ADMMSolver:
             weights = weights * growth
             w = w / growth
         finished = None
-        if s.finish and not found and x1 is not None and time.perf_counter() < deadline:
+        if self.finishes and not found and x1 is not None and time.perf_counter() < deadline:
             t0 = time.perf_counter()
             finished = self._finish(built, theta, x2)
             nlp_time += time.perf_counter() - t0

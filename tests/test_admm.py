@@ -72,10 +72,12 @@ def test_the_finish_fixes_the_agreed_modes_where_the_physical_rows_stall_the_loo
     relaxed z keeps a lean contact 0.1 px open, so the loop stalls; the fixed-mode NLP solve closes it."""
     inst = sample_instance(np.random.default_rng(1_000_041), GeneratorConfig(n_books=3))
     physical = ModelConfig.physical()
-    plain = ADMMSolver(model_config=physical).solve(inst, "manual")
+    plain = ADMMSolver(ADMMSettings(finish=False), model_config=physical).solve(inst, "manual")
     assert not plain.found and plain.status in ("stalled", "iteration cap")
     assert plain.extras["finish_status"] is None
-    finished = ADMMSolver(ADMMSettings(finish=True), model_config=physical).solve(inst, "manual")
+    default = ADMMSolver(model_config=physical)
+    assert default.finishes and not ADMMSolver().finishes  # on with the physical rows only
+    finished = default.solve(inst, "manual")
     assert finished.found and finished.status == "finished", finished.status
     assert finished.max_violation <= 1e-3
     np.testing.assert_array_equal(finished.binaries, plain.binaries)  # the modes ADMM had agreed on
