@@ -143,8 +143,8 @@ class ExactFromPlacement:
 
 def start_policy(name: str, n_books: int = 3) -> SolverPolicy:
     """The policy of one start of :data:`START_NAMES` for N = ``n_books``."""
+    from policies import pipelines
     from policies.pipelines import FromConstructive, _exact, _fallbacks
-    from policies.registry import make_policy
 
     if name == "exact_constructive":
         return SolverPolicy(
@@ -153,8 +153,8 @@ def start_policy(name: str, n_books: int = 3) -> SolverPolicy:
             shelf=shelf_for(n_books),
             fallback=_fallbacks(mpcc_step=False),  # the MPCC from that placement is a start of its own
         )
-    if name in START_NAMES:
-        return make_policy(name, n_books=n_books)
+    if name in START_NAMES:  # a built-in policy's own factory (the registry sits above this module)
+        return getattr(pipelines, name)(n_books=n_books)
     raise ValueError(f"unknown start {name!r}; known: {START_NAMES}")
 
 
@@ -211,3 +211,12 @@ class BestOfStarts:
             "best_of": {"start": win.name, "outcomes": outcomes, "verdict": win.verdict},
         }
         return replace(win.result, wall_time=time.perf_counter() - start, extras=extras)
+
+
+def best_of_starts(*, n_books: int, data: Any = None, learner: Any = None) -> BestOfStarts:
+    """The labeller of ``train.py generate --label best`` as a method (registry id ``best_of_starts``):
+    every start, the cheapest verified answer; a best-known reference on test instances, at the
+    price of all three starts."""
+    policy = BestOfStarts(n_books=n_books)
+    policy.policies  # noqa: B018 (built now, so that make_policy(model=) reaches their leaves)
+    return policy

@@ -243,16 +243,6 @@ def admm_finish(*, n_books: int, data: Any = None, learner: Any = None) -> Solve
     return admm(n_books=n_books, finish=True)
 
 
-def best_of_starts(*, n_books: int, data: Any = None, learner: Any = None) -> Any:
-    """The labeller of ``train.py generate --label best`` as a method: every start, the cheapest
-    verified answer (a best-known reference on test instances, at the price of all three starts)."""
-    from policies.best_of import BestOfStarts
-
-    policy = BestOfStarts(n_books=n_books)
-    policy.policies  # noqa: B018 (built now, so that make_policy(model=) reaches their leaves)
-    return policy
-
-
 def bonmin(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
     from solvers.bonmin import BonminSolver
 
@@ -573,7 +563,7 @@ def _entry(name: str, factory: str, description: str, **fields: Any) -> dict[str
     learner = fields.pop("learner", None)
     return dict(
         name=name,
-        factory=f"{_HERE}:{factory}",
+        factory=factory if ":" in factory else f"{_HERE}:{factory}",
         description=description,
         learner=None if learner is None else f"{_HERE}:{learner}",
         needs_data=learner is not None,
@@ -598,7 +588,8 @@ BUILTINS: list[dict[str, Any]] = [
     _entry("admm_finish", "admm_finish",
            "ADMM, then its NLP block with the modes fixed when the loop stops unconverged (ours)",
            solver="SCIP+IPOPT", needs_before_scene=True),
-    _entry("best_of_starts", "best_of_starts",
+    # its module builds on this one's factories, so the entry names it by path (no import circle)
+    _entry("best_of_starts", "policies.best_of:best_of_starts",
            "every label start (manual MPCC, constructive MPCC, exact re-solve), the cheapest verified (ours)",
            solver="IPOPT+Uno+PIQP", needs_before_scene=True),
     _entry("bonmin", "bonmin", "the exact MIBLP in casadi's Bonmin (B-BB), manual guess",
