@@ -532,11 +532,8 @@ class ADMMSolver:
     ) -> tuple[np.ndarray | None, str, float]:
         """The NLP block without the consensus term and with z fixed to x2's modes: (x if it holds the
         exact rows within ``exact_tol``, else None; IPOPT's status; IPOPT's time)."""
-        model, lay = built.model, built.model.layout
-        z = np.zeros(lay.n_binaries)
-        for b in range(lay.n_bodies):
-            idx = [lay.z(b, m) - lay.z_start for m in lay.modes(b)]
-            z[idx[int(np.argmax(x2[lay.z_slice][idx]))]] = 1.0
+        model = built.model
+        _, z = model.layout.strongest_modes(x2)
         zero = np.zeros_like(x2)
         x, ok, status, t = built.nlp.solve(theta, zero, zero, x2, z=z)
         if x is None or not ok:

@@ -164,7 +164,6 @@ class _Structure:
         self.vert = np.array([[[lay.book(b, f"v{k}x"), lay.book(b, f"v{k}y")] for k in range(1, 5)]
                               for b in range(nb)])  # fmt: skip
         self.normal = np.array([[lay.pair(j, "a0"), lay.pair(j, "a1")] for j in range(lay.n_pairs)])
-        self.mode_z = [np.array([lay.z(b, m) for m in lay.modes(b)]) for b in range(nb)]
         self.pairs = np.array(lay.pairs)
         # ---- split of x: R, a, z are constants of the QP (w); p, v, b its variables (u) ----
         fixed = np.concatenate([self.rot.ravel(), self.normal.ravel(), np.arange(lay.z_start, lay.n_vars)])
@@ -267,14 +266,10 @@ class ExactResolver:
         st = self._structure(instance)
         model, lay = st.model, st.model.layout
         x = model.check_x(guess)
-        z = np.zeros(lay.n_vars)
-        modes, thetas, clipped = [], np.zeros(lay.n_bodies), []
+        modes, z = lay.strongest_modes(x)
+        thetas, clipped = np.zeros(lay.n_bodies), []
         raw = np.arctan2(x[st.rot[:, 2]], x[st.rot[:, 0]])
-        for b in range(lay.n_bodies):
-            pick = int(np.argmax(x[st.mode_z[b]]))  # ties: the first in mode order
-            mode = lay.modes(b)[pick]
-            modes.append(mode)
-            z[st.mode_z[b][pick]] = 1.0
+        for b, mode in enumerate(modes):
             on_neighbour = (mode == "KL" and b > 0) or (mode == "KR" and b < model.n_books - 1)
             margin = model.config.lean_com_margin
             leaning = mode in ("KL", "KR") and (on_neighbour or margin is not None)
@@ -293,8 +288,8 @@ class ExactResolver:
                 clipped.append(b)
         normals, sources = self._normals(st, instance, x, modes, thetas)
         return {
-            "modes": tuple(modes),
-            "z": z[lay.z_slice],
+            "modes": modes,
+            "z": z,
             "theta": thetas,
             "clipped": tuple(clipped),
             "normals": normals,
@@ -302,7 +297,7 @@ class ExactResolver:
         }
 
     def _normals(
-        self, st: _Structure, instance: Instance, x: np.ndarray, modes: list[str], thetas: np.ndarray
+        self, st: _Structure, instance: Instance, x: np.ndarray, modes: tuple[str, ...], thetas: np.ndarray
     ) -> tuple[np.ndarray, list[str]]:
         source = self.settings.normals
         with np.errstate(all="ignore"):  # far-off guesses may overflow: non-finite axes are dropped
@@ -329,7 +324,7 @@ class ExactResolver:
     def _lean_normals(
         self,
         st: _Structure,
-        modes: list[str],
+        modes: tuple[str, ...],
         thetas: np.ndarray,
         verts: np.ndarray,
         normals: np.ndarray,

@@ -291,6 +291,18 @@ class Layout:
     def z_slice(self) -> slice:
         return slice(self.z_start, self.n_vars)
 
+    def strongest_modes(self, x: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:
+        """Each body's mode with the largest z in ``x`` (ties: the first in mode order), and those
+        modes as a one-hot z (``n_binaries`` entries, layout order): x's rounding when z is near
+        one-hot, a decision when it is not."""
+        modes, z = [], np.zeros(self.n_binaries)
+        for b in range(self.n_bodies):
+            idx = [self.z(b, m) for m in self.modes(b)]
+            pick = int(np.argmax(x[idx]))
+            modes.append(self.modes(b)[pick])
+            z[idx[pick] - self.z_start] = 1.0
+        return tuple(modes), z
+
     @cached_property
     def names(self) -> tuple[str, ...]:
         """Human-readable names of every entry of x, in order."""
