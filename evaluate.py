@@ -468,16 +468,13 @@ def reference_objectives(folders: tuple[Path, ...], records: list[dict]) -> dict
         InputError: a folder without results.jsonl.
     """
     thetas = {(r["n_books"], r["seed"]): r["theta"] for r in records}
-    best: dict[int, float] = {}
+    same: list[dict] = []
     for folder in folders:
         path = Path(folder) / "results.jsonl"
         if not path.exists():
             raise InputError(f"--reference {folder}: no results.jsonl there (an evaluate.py --out folder)")
-        for rec in load_done(path).values():
-            same = thetas.get((rec["n_books"], rec["seed"])) == rec["theta"]
-            if same and rec["verified_success"] and rec.get("objective") is not None:
-                best[rec["seed"]] = min(best.get(rec["seed"], np.inf), float(rec["objective"]))
-    return best
+        same += [r for r in load_done(path).values() if thetas.get((r["n_books"], r["seed"])) == r["theta"]]
+    return {seed: best for (_, seed), best in report.best_known(same).items()}
 
 
 def run(args: Args) -> list[dict]:
