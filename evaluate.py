@@ -343,9 +343,15 @@ def trained_learner(args: Args, method: str):
     from learners.base import ArtifactError
 
     try:
-        return learner_artifact(method, args.learner_path, args.n_books)
+        learner = learner_artifact(method, args.learner_path, args.n_books)
     except (ArtifactError, FileNotFoundError) as e:
         raise InputError(f"--learner-path: {e} (--methods {method}, --n-books {args.n_books})") from None
+    if not getattr(learner, "finished_", True):
+        print(
+            f"note: --learner-path {args.learner_path} is an unfinished fit ({len(learner.history_)} epochs, "
+            "the best of them; train.py fit --epochs-this-call): its records are of that network"
+        )
+    return learner
 
 
 def policy_for(args: Args, method: str, size: int, identity: str):

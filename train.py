@@ -78,8 +78,20 @@ class FitArgs:
         default="x", metadata={"help": "knn only: x (MPCC warm starts) or binaries (pinned QP)"}
     )
     seed: int = field(default=0, metadata={"help": "training seed (coco, bc)"})
+    epochs_this_call: int | None = field(
+        default=None,
+        metadata={
+            "help": "coco only: end this call after this many epochs, saving the best epoch so far "
+            "(meta.json marks it unfinished); rerunning resumes from the checkpoint in --out"
+        },
+    )
 
     def __post_init__(self) -> None:
+        if self.epochs_this_call is not None and (self.learner != "coco" or self.epochs_this_call < 1):
+            raise ValueError(
+                f"--epochs-this-call needs --learner coco and a count >= 1, got {self.epochs_this_call!r} "
+                f"with --learner {self.learner}"
+            )
         if self.learner not in ("knn", "coco", "bc"):
             raise ValueError(f"--learner must be knn, coco or bc, got {self.learner!r}")
         if self.size is not None and self.size < 1:
@@ -180,7 +192,9 @@ def fit(args: FitArgs) -> Path:
     elif args.learner == "coco":
         from learners.coco import CoCoConfig, CoCoProposer
 
-        learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit_to(args.out, train, progress=True)
+        learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit_to(
+            args.out, train, progress=True, stop_after=args.epochs_this_call
+        )
     else:
         from learners.bc import BCConfig, BCProposer
 
@@ -195,6 +209,11 @@ def fit(args: FitArgs) -> Path:
         )
     )
     print(f"fitted {args.learner} on {rows} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
+    if not getattr(learner, "finished_", True):
+        print(
+            f"unfinished: {len(learner.history_)} epochs so far (the artifact is the best of them); "
+            "rerun the same command to continue from the checkpoint"
+        )
     return out
 
 

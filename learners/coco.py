@@ -203,6 +203,7 @@ class CoCoProposer:
         self.member_labels_: np.ndarray | None = None
         self.member_bits_: np.ndarray | None = None
         self.member_x_: np.ndarray | None = None  # keep_x: every training row's continuous solution
+        self.finished_ = True  # False: a fit ended by its stop_after budget (the best epoch so far)
 
     def fit(
         self,
@@ -305,6 +306,8 @@ class CoCoProposer:
                 break
             if stop_after is not None and done >= stop_after:
                 break
+        # done when early stopping ended it or every epoch ran; a stop_after budget leaves it unfinished
+        self.finished_ = bool(n_val and stale >= cfg.patience) or len(self.history_) >= cfg.epochs
         if best_state is not None:
             net.load_state_dict(best_state)
         net.eval()
@@ -447,13 +450,18 @@ class CoCoProposer:
         self._check_fitted()
         return len(self.strategies_)
 
-    def fit_to(self, path: str | Path, data: Any, progress: bool = False) -> CoCoProposer:
+    def fit_to(
+        self, path: str | Path, data: Any, progress: bool = False, stop_after: int | None = None
+    ) -> CoCoProposer:
         """Fit and save the artifact in folder ``path``, checkpointing there as it trains: an
-        interrupted call, rerun, resumes; the checkpoint is removed once the artifact is saved."""
+        interrupted call, rerun, resumes. With ``stop_after`` the call ends after that many epochs
+        and saves the best epoch so far, marked unfinished in meta.json (``finished_``); the
+        checkpoint stays for the next call. It is removed once a finished artifact is saved."""
         checkpoint = Path(path) / "checkpoint.pt"
-        self.fit(data, progress=progress, checkpoint=checkpoint)
+        self.fit(data, progress=progress, checkpoint=checkpoint, stop_after=stop_after)
         self.save(path)
-        checkpoint.unlink()
+        if self.finished_:
+            checkpoint.unlink(missing_ok=True)
         return self
 
     def save(self, path: Path) -> None:
@@ -466,7 +474,7 @@ class CoCoProposer:
             n_books_from_theta(len(self.mean_)),
             self.data_size_,
             settings=asdict(self.config),
-            state={"history": self.history_},
+            state={"history": self.history_, "finished": self.finished_},
         )
         arrays = {"strategies": self.strategies_, "mean": self.mean_, "std": self.std_}
         if self.config.propose_from == "nearest":
@@ -501,5 +509,6 @@ class CoCoProposer:
         net.eval()
         proposer.net_, proposer.data_size_ = net, meta.data_size
         proposer.history_ = meta.state.get("history", [])
+        proposer.finished_ = bool(meta.state.get("finished", True))  # artifacts before the flag were finished
         proposer._cache_weights()
         return proposer

@@ -178,7 +178,8 @@ def fitted_learner(
 
     ``data`` may be a zero-argument callable that returns the training set: it is called only when a
     fit is needed, so a cached artifact costs no labelling. A learner that trains with checkpoints
-    (``fit_to``, CoCo) resumes an interrupted fit at ``path``. An artifact of the old pickle format
+    (``fit_to``, CoCo) resumes an interrupted fit at ``path``, and one saved unfinished (an epoch
+    budget) when ``data`` is given. An artifact of the old pickle format
     is never read: it raises ``LegacyArtifactError``, or with ``refit_legacy`` (a cache, like
     evaluate.py's) is fitted anew from ``data`` and replaced.
     """
@@ -193,11 +194,16 @@ def fitted_learner(
     path = Path(path)
     if (path / "meta.json").exists():
         try:
-            return type(learner).load(path, n_books=n_books)
+            loaded = type(learner).load(path, n_books=n_books)
         except LegacyArtifactError:
             if not refit_legacy or data is None:
                 raise
             print(f"{path} holds an old-format (pickle) learner, which is not read: fitting it anew")
+        else:
+            if getattr(loaded, "finished_", True) or data is None:
+                return loaded
+            # a fit that ended on an epoch budget (train.py fit --epochs-this-call): finish it
+            print(f"{path} holds an unfinished fit: resuming it from its checkpoint")
     train = training_set()
     if train is None:
         raise ValueError(f"no learner artifact in {path} and no training data to fit one")

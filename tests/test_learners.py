@@ -128,6 +128,32 @@ def test_coco_fit_to_saves_the_artifact_and_removes_its_checkpoint(tmp_path):
     np.testing.assert_array_equal(again.scores(data.theta[0]), coco.scores(data.theta[0]))
 
 
+def test_a_budgeted_coco_fit_saves_an_unfinished_artifact_that_a_cache_finishes(tmp_path, monkeypatch):
+    pytest.importorskip("torch")
+    from learners.coco import CoCoConfig, CoCoProposer
+    from policies import registry
+
+    data = _toy(n=40)
+    rng = np.random.default_rng(3)
+    train = ArrayData(theta=data.theta, binaries=rng.integers(0, 2, (40, 130)).astype(np.int8))
+    config = CoCoConfig(hidden=16, epochs=4, patience=50, batch_size=8)
+    whole = CoCoProposer(config).fit(train)
+    folder = tmp_path / "coco"
+    part = CoCoProposer(config).fit_to(folder, train, stop_after=1)
+    assert not part.finished_ and (folder / "checkpoint.pt").exists()
+    saved = CoCoProposer.load(folder)
+    assert not saved.finished_ and len(saved.history_) == 1
+    np.testing.assert_array_equal(saved.scores(data.theta[0]), part.scores(data.theta[0]))
+
+    # the cache resumes an unfinished artifact when it has the data, and keeps it when it has none
+    monkeypatch.setattr(registry, "make_learner", lambda name: CoCoProposer(config))
+    assert not registry.fitted_learner("coco_miqp", None, folder).finished_
+    done = registry.fitted_learner("coco_miqp", lambda: train, folder)
+    assert done.finished_ and [h["epoch"] for h in done.history_] == list(range(4))
+    assert not (folder / "checkpoint.pt").exists() and CoCoProposer.load(folder).finished_
+    np.testing.assert_array_equal(done.scores(data.theta[0]), whole.scores(data.theta[0]))
+
+
 def test_coco_numpy_inference_equals_the_torch_network_and_ranks_by_score():
     torch = pytest.importorskip("torch")
     from learners.coco import CoCoConfig, CoCoProposer

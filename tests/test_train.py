@@ -24,6 +24,8 @@ def test_fit_writes_an_artifact_that_loads_and_refuses_another_n(tmp_path):
 def test_fit_refuses_bad_arguments_with_a_message(tmp_path, capsys):
     assert train.main(["fit", "--learner", "svm"]) == 2
     assert "--learner" in capsys.readouterr().err
+    assert train.main(["fit", "--learner", "knn", "--epochs-this-call", "2"]) == 2
+    assert "--epochs-this-call needs --learner coco" in capsys.readouterr().err
 
 
 def test_the_ray_backend_without_ray_is_a_message_not_a_traceback(tmp_path, capsys, monkeypatch):
