@@ -388,7 +388,8 @@ def solve_exact_miblp(
 ) -> SolveResult:
     """The exact MIBLP (nonconvex quadratic rows A–L, no McCormick) solved globally by SCIP.
 
-    ``extras`` carries ``primal_bound``, ``dual_bound`` (a certified lower bound on f) and ``gap``.
+    ``extras`` carries ``primal_bound``, ``dual_bound`` (a certified lower bound on f) and ``gap``,
+    and with a ``start``, ``start_accepted`` (whether SCIP's check of it passed).
     ``start``: an optional model x (e.g. an MPCC solution) given to SCIP as a starting solution.
     """
     settings = settings or MIQPSettings()
@@ -411,7 +412,10 @@ def solve_exact_miblp(
         for var, value in zip(xs, start, strict=True):
             m.setSolVal(sol, var, float(value))
         m.setSolVal(sol, t, float(model.objective(start, theta)))
-        m.addSol(sol, free=True)  # SCIP checks it; a start that fails its check is dropped
+        accepted = m.addSol(sol, free=True)  # SCIP checks it; a start that fails its check is dropped
     build_time = time.perf_counter() - t0
     m.optimize()
-    return _scip_result(m, xs, model, instance, t0, build_time, 1, bits=None)
+    res = _scip_result(m, xs, model, instance, t0, build_time, 1, bits=None)
+    if start is not None:
+        res.extras["start_accepted"] = bool(accepted)
+    return res
