@@ -82,14 +82,15 @@ class FitArgs:
         default=None,
         metadata={
             "help": "coco only: end this call after this many epochs, saving the best epoch so far "
-            "(meta.json marks it unfinished); rerunning resumes from the checkpoint in --out"
+            "(meta.json marks it unfinished); rerunning resumes from the checkpoint in --out; 0 saves "
+            "the checkpoint's best epoch as it stands (a fit that was interrupted)"
         },
     )
 
     def __post_init__(self) -> None:
-        if self.epochs_this_call is not None and (self.learner != "coco" or self.epochs_this_call < 1):
+        if self.epochs_this_call is not None and (self.learner != "coco" or self.epochs_this_call < 0):
             raise ValueError(
-                f"--epochs-this-call needs --learner coco and a count >= 1, got {self.epochs_this_call!r} "
+                f"--epochs-this-call needs --learner coco and a count >= 0, got {self.epochs_this_call!r} "
                 f"with --learner {self.learner}"
             )
         if self.learner not in ("knn", "coco", "bc"):
@@ -180,6 +181,8 @@ def fit(args: FitArgs) -> Path:
     """Fit a learner on the solved rows of a dataset and save it; returns the artifact folder."""
     from learners.dataset import load
 
+    if args.epochs_this_call == 0 and not (Path(args.out) / "checkpoint.pt").exists():
+        raise ValueError(f"--epochs-this-call 0 saves a checkpoint, and {args.out} holds none")
     train = load(args.data, allow_partial=True).solved(args.size)
     rows = len(train.theta)
     if args.size is not None and rows < args.size:

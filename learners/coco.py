@@ -220,7 +220,8 @@ class CoCoProposer:
                 continues where it stopped and ends with the same network as an uninterrupted
                 run. A checkpoint made from other data or settings raises ValueError.
             stop_after: end this call after this many epochs (time budgets, tests); with a
-                checkpoint, a later call resumes.
+                checkpoint, a later call resumes. 0 trains nothing: the network is the
+                checkpoint's best epoch (a fit stopped from outside, read back as it stands).
         """
         torch = _torch()
         cfg = self.config
@@ -263,6 +264,8 @@ class CoCoProposer:
 
             epochs = tqdm(epochs, desc="coco epochs", unit="epoch", initial=first, total=cfg.epochs)
         for done, epoch in enumerate(epochs, start=1):
+            if stop_after is not None and done > stop_after:
+                break
             began = time.perf_counter()
             net.train()
             perm = torch.as_tensor(train)[torch.randperm(len(train), generator=gen)]
@@ -303,8 +306,6 @@ class CoCoProposer:
                     epoch=epoch,
                 )
             if n_val and stale >= cfg.patience:
-                break
-            if stop_after is not None and done >= stop_after:
                 break
         # done when early stopping ended it or every epoch ran; a stop_after budget leaves it unfinished
         self.finished_ = bool(n_val and stale >= cfg.patience) or len(self.history_) >= cfg.epochs

@@ -144,6 +144,9 @@ def test_a_budgeted_coco_fit_saves_an_unfinished_artifact_that_a_cache_finishes(
     saved = CoCoProposer.load(folder)
     assert not saved.finished_ and len(saved.history_) == 1
     np.testing.assert_array_equal(saved.scores(data.theta[0]), part.scores(data.theta[0]))
+    again = CoCoProposer(config).fit_to(folder, train, stop_after=0)  # the checkpoint as it stands
+    assert len(again.history_) == 1 and not again.finished_
+    np.testing.assert_array_equal(again.scores(data.theta[0]), part.scores(data.theta[0]))
 
     # the cache resumes an unfinished artifact when it has the data, and keeps it when it has none
     monkeypatch.setattr(registry, "make_learner", lambda name: CoCoProposer(config))

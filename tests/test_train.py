@@ -26,6 +26,9 @@ def test_fit_refuses_bad_arguments_with_a_message(tmp_path, capsys):
     assert "--learner" in capsys.readouterr().err
     assert train.main(["fit", "--learner", "knn", "--epochs-this-call", "2"]) == 2
     assert "--epochs-this-call needs --learner coco" in capsys.readouterr().err
+    empty = ["--learner", "coco", "--epochs-this-call", "0", "--out", str(tmp_path / "none")]
+    assert train.main(["fit", *empty]) == 2
+    assert "holds none" in capsys.readouterr().err
 
 
 def test_the_ray_backend_without_ray_is_a_message_not_a_traceback(tmp_path, capsys, monkeypatch):
