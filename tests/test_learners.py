@@ -90,13 +90,18 @@ def test_coco_fits_a_tiny_dataset_perfectly(tmp_path):
         KNNProposer.load(tmp_path / "coco")
 
 
+def _random_strategies(seed: int, n: int = 40):
+    """A toy dataset and the same Θ with random 130-bit vectors (about one class per row)."""
+    data = _toy(n=n)
+    bits = np.random.default_rng(seed).integers(0, 2, (n, 130)).astype(np.int8)
+    return data, ArrayData(theta=data.theta, binaries=bits)
+
+
 def test_an_interrupted_coco_fit_resumes_to_the_same_network(tmp_path):
     pytest.importorskip("torch")
     from learners.coco import CoCoConfig, CoCoProposer
 
-    data = _toy(n=40)
-    rng = np.random.default_rng(2)
-    train = ArrayData(theta=data.theta, binaries=rng.integers(0, 2, (40, 130)).astype(np.int8))
+    data, train = _random_strategies(seed=2)
     config = CoCoConfig(hidden=32, epochs=5, patience=50, batch_size=8)
     whole = CoCoProposer(config).fit(train)
     checkpoint = tmp_path / "coco.pt"
@@ -133,9 +138,7 @@ def test_a_budgeted_coco_fit_saves_an_unfinished_artifact_that_a_cache_finishes(
     from learners.coco import CoCoConfig, CoCoProposer
     from policies import registry
 
-    data = _toy(n=40)
-    rng = np.random.default_rng(3)
-    train = ArrayData(theta=data.theta, binaries=rng.integers(0, 2, (40, 130)).astype(np.int8))
+    data, train = _random_strategies(seed=3)
     config = CoCoConfig(hidden=16, epochs=4, patience=50, batch_size=8)
     whole = CoCoProposer(config).fit(train)
     folder = tmp_path / "coco"
