@@ -412,6 +412,27 @@ def knn_exact(
     )
 
 
+def knn_exact_cheapest(
+    *,
+    n_books: int,
+    data: Any = None,
+    learner: Any,
+    k: int = 20,
+    mpcc_step: bool = False,
+    fallback: bool = True,
+) -> SolverPolicy:
+    """knn_exact with all ``k`` re-solves verified cheapest first: the cheapest verified neighbour wins.
+
+    Labels from several starts are expensive on the instances the manual MPCC cannot solve, and
+    the nearest neighbours pass them on; ranking all 20 instead of 3 lowers the mean gap to the
+    best known from 2.7 % to 0.5 % at 1000 rows, for about 20 re-solves per query (BENCHMARKS.md,
+    "Every method's gap to the best known").
+    """
+    return knn_exact(
+        n_books=n_books, data=data, learner=learner, k=k, rank_first=k, mpcc_step=mpcc_step, fallback=fallback
+    )
+
+
 def miqp_exact(
     *,
     n_books: int,
@@ -615,6 +636,9 @@ BUILTINS: list[dict[str, Any]] = [
            learner="coco_small_learner", solver="pinned QP", cache="coco_small"),
     _entry("knn_exact", "knn_exact",
            "KNN's top 20 stored solutions re-solved exactly, cheapest of first 3 verified, fallback (ours)",
+           learner="knn_learner_x", solver="PIQP"),
+    _entry("knn_exact_cheapest", "knn_exact_cheapest",
+           "knn_exact with all 20 re-solves ranked: the cheapest verified neighbour (ours)",
            learner="knn_learner_x", solver="PIQP"),
     _entry("knn_miqp_exact", "miqp_exact",
            "KNN's top 20 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",

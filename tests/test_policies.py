@@ -224,7 +224,7 @@ def library():
     return ArrayData(np.array(theta), x=np.array(xs), binaries=np.array(bits))
 
 
-@pytest.mark.parametrize("name", ["knn_exact", "knn_miqp_exact", "coco_miqp_exact"])
+@pytest.mark.parametrize("name", ["knn_exact", "knn_exact_cheapest", "knn_miqp_exact", "coco_miqp_exact"])
 def test_the_exact_routes_end_in_verified_placements(name, library):
     """Learner → (pinned QP →) exact re-solve: success without the fallback on most, with it on all."""
     from policies import fitted_learner
