@@ -347,9 +347,10 @@ def trained_learner(args: Args, method: str):
     except (ArtifactError, FileNotFoundError) as e:
         raise InputError(f"--learner-path: {e} (--methods {method}, --n-books {args.n_books})") from None
     if not getattr(learner, "finished_", True):
+        trained = len(learner.history_)
         print(
-            f"note: --learner-path {args.learner_path} is an unfinished fit ({len(learner.history_)} epochs, "
-            "the best of them; train.py fit --epochs-this-call): its records are of that network"
+            f"note: --learner-path {args.learner_path} is an unfinished fit (the best of {trained} "
+            "epochs trained so far; train.py fit --epochs-this-call): its records are of that network"
         )
     return learner
 

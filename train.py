@@ -214,7 +214,7 @@ def fit(args: FitArgs) -> Path:
     print(f"fitted {args.learner} on {rows} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
     if not getattr(learner, "finished_", True):
         print(
-            f"unfinished: {len(learner.history_)} epochs so far (the artifact is the best of them); "
+            f"unfinished: epochs trained so far {len(learner.history_)} (the artifact is the best of them); "
             "rerun the same command to continue from the checkpoint"
         )
     return out
