@@ -343,16 +343,9 @@ def trained_learner(args: Args, method: str):
     from learners.base import ArtifactError
 
     try:
-        learner = learner_artifact(method, args.learner_path, args.n_books)
+        return learner_artifact(method, args.learner_path, args.n_books)
     except (ArtifactError, FileNotFoundError) as e:
         raise InputError(f"--learner-path: {e} (--methods {method}, --n-books {args.n_books})") from None
-    if not getattr(learner, "finished_", True):
-        trained = len(learner.history_)
-        print(
-            f"note: --learner-path {args.learner_path} is an unfinished fit (the best of {trained} "
-            "epochs trained so far; train.py fit --epochs-this-call): its records are of that network"
-        )
-    return learner
 
 
 def policy_for(args: Args, method: str, size: int, identity: str):
@@ -467,21 +460,34 @@ def load_done(path: Path) -> dict[tuple, dict]:
     return done
 
 
-def reference_objectives(folders: tuple[Path, ...], records: list[dict]) -> dict[int, float]:
-    """seed -> the lowest verified objective the ``folders``' results.jsonl hold for the instances of
-    ``records`` (matched on N, seed and Θ, so another test set never counts).
+def reference_records(folders: tuple[Path, ...], records: list[dict]) -> list[dict]:
+    """The records of the ``folders``' results.jsonl on the instances of ``records``: matched on N,
+    seed and Θ (so another test set never counts) and on the env whose verifier judged them (a
+    looser verifier's success is not a best known for a stricter one).
 
     Raises:
         InputError: a folder without results.jsonl.
     """
-    thetas = {(r["n_books"], r["seed"]): r["theta"] for r in records}
+    from bookshelf_env import ENV_ID
+
+    def env(r: dict) -> str:
+        return r.get("env", ENV_ID)  # records before the env field were judged by v0's verifier
+
+    seen = {(r["n_books"], r["seed"]): (r["theta"], env(r)) for r in records}
     same: list[dict] = []
     for folder in folders:
         path = Path(folder) / "results.jsonl"
         if not path.exists():
             raise InputError(f"--reference {folder}: no results.jsonl there (an evaluate.py --out folder)")
-        same += [r for r in load_done(path).values() if thetas.get((r["n_books"], r["seed"])) == r["theta"]]
-    return {seed: best for (_, seed), best in report.best_known(same).items()}
+        same += [
+            r for r in load_done(path).values() if seen.get((r["n_books"], r["seed"])) == (r["theta"], env(r))
+        ]
+    return same
+
+
+def reference_objectives(folders: tuple[Path, ...], records: list[dict]) -> dict[int, float]:
+    """seed -> the lowest verified objective of :func:`reference_records`."""
+    return {seed: best for (_, seed), best in report.best_known(reference_records(folders, records)).items()}
 
 
 def run(args: Args) -> list[dict]:
@@ -489,7 +495,13 @@ def run(args: Args) -> list[dict]:
     methods = args.methods or tuple(available_policies())
     if args.learner_path is not None:
         for method in methods:
-            trained_learner(args, method)  # a mismatched artifact fails here, before any work
+            learner = trained_learner(args, method)  # a mismatched artifact fails here, before any work
+        if not getattr(learner, "finished_", True):
+            trained = len(learner.history_)
+            print(
+                f"note: --learner-path {args.learner_path} is an unfinished fit (the best of {trained} "
+                "epochs trained so far; train.py fit --epochs-this-call): its records are of that network"
+            )
         sizes: tuple[int, ...] = (artifact_meta(args)["data_size"],)
     else:
         sizes = args.sizes

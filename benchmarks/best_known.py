@@ -94,19 +94,11 @@ def main() -> None:
 
     args = evaluate.Args(n_test=a.n_test, n_books=a.n_books)
     tests = evaluate.test_set(args)
-    thetas = {s: inst.theta.tolist() for s, inst in tests}
-    refs = []
-    for folder in a.refs:
-        path = folder / "results.jsonl"
-        if not path.exists():
-            raise SystemExit(f"--refs {folder}: no results.jsonl there (an evaluate.py --out folder)")
-        refs += [
-            r
-            for r in evaluate.load_done(path).values()
-            if r["n_books"] == a.n_books
-            and thetas.get(r["seed"]) == r["theta"]
-            and r.get("env", "BookPlace-v0") == "BookPlace-v0"
-        ]
+    wanted = [{"n_books": a.n_books, "seed": s, "theta": inst.theta.tolist()} for s, inst in tests]
+    try:
+        refs = evaluate.reference_records(tuple(a.refs), wanted)  # judged by v0's verifier, as SCIP's are
+    except evaluate.InputError as e:
+        raise SystemExit(str(e)) from None
     best = {seed: f for (_, seed), f in report.best_known(refs, n_books=a.n_books).items()}
     costs: dict[int, float] = {}
     placements: dict[int, list] = {}
@@ -121,7 +113,7 @@ def main() -> None:
 
     a.out.mkdir(parents=True, exist_ok=True)
     path = a.out / "results.jsonl"
-    done = {r["seed"]: r for r in evaluate.load_done(path).values()} if path.exists() else {}
+    done = {r["seed"]: r for r in evaluate.load_done(path).values()}
     todo = [s for s in seeds if s not in done]
     by_seed = dict(tests)
     if todo:
@@ -129,12 +121,12 @@ def main() -> None:
         with ctx.Pool(1) as pool:
             starts = pool.apply(_starts, ([(s, by_seed[s].to_dict(), placements.get(s)) for s in todo],))
     tolerances = Tolerances.preset("v0")
+    settings = MIQPSettings(
+        time_limit=a.time_limit, gap=1e-4, threads=1, scip_params={"numerics/feastol": a.feastol}
+    )
     for k, seed in enumerate(todo, 1):
         inst = by_seed[seed]
         kind, x0 = starts[seed] or (None, None)
-        settings = MIQPSettings(
-            time_limit=a.time_limit, gap=1e-4, threads=1, scip_params={"numerics/feastol": a.feastol}
-        )
         res = solve_exact_miblp(inst, settings, start=None if x0 is None else np.asarray(x0))
         rec = evaluate.record(METHOD, 0, seed, inst, res, "SCIP", tolerances)
         rec.update(

@@ -151,6 +151,11 @@ def test_the_gap_column_counts_a_reference_runs_better_objectives(tmp_path, caps
     with open(ref / "results.jsonl", "w") as f:
         for rec in records:
             f.write(json.dumps({**rec, "method": "other", "objective": rec["objective"] * 1.01}) + "\n")
+            # judged by another env's verifier: not a best known for these records
+            f.write(
+                json.dumps({**rec, "method": "v1", "env": "BookPlace-v1", "objective": rec["objective"] * 2})
+                + "\n"
+            )
     evaluate.main([*base, "--out", str(tmp_path / "a"), "--summary-only", "--reference", str(ref)])
     ok = [r for r in records if r["verified_success"]]
     expected = np.mean([report.objective_gap(r["objective"], 1.01 * r["objective"]) for r in ok])
