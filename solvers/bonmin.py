@@ -33,13 +33,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from bookshelf_env.instance import Instance
 from solvers.guesses import Guess, initial_guess_vector
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key, worst_violation
-from solvers.mpcc import BuiltNLP
+from solvers.model import BookshelfModel, ModelConfig, shelf_key, worst_violation
+from solvers.nlp import BuiltNLP, build_nlp
 from solvers.result import SolveResult
 
 ALGORITHMS = ("B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP")
@@ -152,23 +151,12 @@ class BonminSolver:
     def _build(self, instance: Instance) -> BuiltNLP:
         key = shelf_key(instance)
         if key not in self._built:
-            start = time.perf_counter()
             model = BookshelfModel.for_instance(instance, self.model_config)
             lay = model.layout
-            x = ca.SX.sym("x", lay.n_vars)
-            p = ca.SX.sym("theta", model.theta_size)
-            # ---- constraints A, C, E–L exact; G's Σz = 1; B and D are bounds ----
-            rows = model.rows(x, p, [f for f in FAMILIES if f not in ("B", "D")])
-            nlp = {"x": x, "p": p, "f": model.objective(x, p), "g": ca.vertcat(*[r.expr for r in rows])}
+            # ---- constraints A, C, E–L exact (G's Σz = 1 among them); z discrete ----
             discrete = [i >= lay.z_start for i in range(lay.n_vars)]
             opts = self.settings.casadi_options(lay.n_vars, discrete)
-            try:
-                solver = ca.nlpsol(f"bonmin_n{model.n_books}", "bonmin", nlp, opts)
-            except RuntimeError as e:
-                raise ValueError(f"casadi rejected the Bonmin options {opts}: {e}") from e
-            lbx, ubx = model.bounds()
-            lbg, ubg = np.array([r.lb for r in rows]), np.array([r.ub for r in rows])
-            self._built[key] = BuiltNLP(model, solver, lbx, ubx, lbg, ubg, time.perf_counter() - start)
+            self._built[key] = build_nlp(model, f"bonmin_n{model.n_books}", "bonmin", opts)
         return self._built[key]
 
     def model_for(self, instance: Instance) -> BookshelfModel:

@@ -58,6 +58,7 @@ import scipy.sparse as sp
 from bookshelf_env.geometry import vertices
 from bookshelf_env.instance import Instance
 from solvers.model import FAMILIES, BookshelfModel, ModelConfig, gate_table, gates_hold, shelf_key
+from solvers.persistent_qp import PersistentPIQP
 from solvers.result import SolveResult
 
 NORMAL_SOURCES = ("mix", "vertices", "guess")
@@ -447,28 +448,17 @@ class ExactResolver:
         h_l: np.ndarray,
         h_u: np.ndarray,
     ) -> tuple[str, np.ndarray, float, int]:
-        import piqp
-
         key = shelf_key(instance)
-        solver = self._solvers.get(key)
-        if solver is None:
-            solver = piqp.SparseSolver()
-            solver.settings.verbose = False
-            solver.settings.compute_timings = True
-            solver.settings.kkt_solver = piqp.KKTSolver.__members__[self.settings.kkt_solver]
+        qp = self._solvers.get(key)
+        if qp is None:
+            options: dict[str, Any] = {"compute_timings": True, "kkt_solver": self.settings.kkt_solver}
             if self.settings.max_iter is not None:
-                solver.settings.max_iter = self.settings.max_iter
-            for name, value in self.settings.backend_options.items():
-                setattr(solver.settings, name, value)
-            slack = self.settings.bound_slack
-            solver.setup(st.P_upper, q, A_eq, b_eq, G, h_l, h_u, st.x_lb - slack, st.x_ub + slack)
-            self._solvers[key] = solver
-        else:
-            solver.update(c=q, A=A_eq, b=b_eq, G=G, h_l=h_l, h_u=h_u)
-        status = solver.solve()
-        res = solver.result
-        name = str(status).split(".")[-1].lower().replace("piqp_", "")
-        return name, np.array(res.x), float(res.info.run_time), int(res.info.iter)
+                options["max_iter"] = self.settings.max_iter
+            qp = self._solvers[key] = PersistentPIQP(
+                {**options, **self.settings.backend_options}, "the exact re-solve", update_bounds=False
+            )
+        slack = self.settings.bound_slack
+        return qp.solve(st.P_upper, q, A_eq, b_eq, G, h_l, h_u, st.x_lb - slack, st.x_ub + slack)
 
 
 def clip_angle(theta: float, lo: float, hi: float) -> float:

@@ -7,7 +7,7 @@ the big-M mode rows, and the complementarity z (1 − z) ≤ ε (ε = 1e-8) that
 B and D are variable bounds. Backend: casadi ``nlpsol``, IPOPT with MUMPS by default (the paper
 used KNITRO); any casadi NLP plugin can be named, ``"uno"`` with quiet filtersqp defaults (3–4×
 faster per solve here, verifies less often: chaining it with IPOPT is the composition layer's
-job, ``policies.pipelines.MPCC_STRATEGIES``). The NLP is built once per (N, shelf) with Θ as
+job, ``bookplace.policies.mpcc_strategies.MPCC_STRATEGIES``). The NLP is built once per (N, shelf) with Θ as
 its parameter p, then re-solved for each instance from a new initial guess (zero, manual, a
 placement, a stored x, a previous SolveResult, or a mapping ``{"x", "lam_x", "lam_g"}`` such as a
 stored dataset row). A SolveResult (or such a mapping) carries multipliers: with
@@ -31,7 +31,8 @@ import numpy as np
 
 from bookshelf_env.instance import Instance
 from solvers.guesses import Guess, initial_guess_vector
-from solvers.model import FAMILIES, BookshelfModel, ModelConfig, shelf_key, worst_violation
+from solvers.model import BookshelfModel, ModelConfig, shelf_key, worst_violation
+from solvers.nlp import BuiltNLP, build_nlp
 from solvers.result import SolveResult
 
 WARM_START_IPOPT = {
@@ -115,19 +116,6 @@ class MPCCSettings:
         return opts
 
 
-@dataclass
-class BuiltNLP:
-    """One NLP, built for a given (N, shelf), re-solved with new p = Θ and x0."""
-
-    model: BookshelfModel
-    solver: ca.Function
-    lbx: np.ndarray
-    ubx: np.ndarray
-    lbg: np.ndarray
-    ubg: np.ndarray
-    build_time: float  # s
-
-
 class MPCCSolver:
     """The MPCC of §6 as a re-solvable casadi NLP; ``solve(instance, guess) -> SolveResult``."""
 
@@ -147,35 +135,14 @@ class MPCCSolver:
         return self._built[key]
 
     def _build_nlp(self, model: BookshelfModel, warm: bool) -> BuiltNLP:
-        start = time.perf_counter()
-        lay = model.layout
-        x = ca.SX.sym("x", lay.n_vars)
-        p = ca.SX.sym("theta", model.theta_size)
-        # ---- constraints A, C, E–L: exact rows; B and D are the variable bounds ----
-        rows = model.rows(x, p, [f for f in FAMILIES if f not in ("B", "D")])
-        g = [r.expr for r in rows]
-        lbg, ubg = [r.lb for r in rows], [r.ub for r in rows]
-        # ---- complementarity: z (1 − z) ≤ ε drives each relaxed binary to 0 or 1 ----
-        for i in range(lay.z_start, lay.n_vars):
-            g.append(x[i] * (1 - x[i]))
-            lbg.append(-np.inf)
-            ubg.append(self.settings.complementarity_eps)
-        # ---- objective: stay close to the settled stored poses (§4) ----
-        nlp = {"x": x, "p": p, "f": model.objective(x, p), "g": ca.vertcat(*g)}
-        try:
-            solver = ca.nlpsol(
-                f"mpcc_n{model.n_books}", self.settings.plugin, nlp, self.settings.casadi_options(warm)
-            )
-        except RuntimeError as e:
-            raise ValueError(
-                f"casadi rejected the MPCC settings {self.settings.casadi_options(warm)}: {e}"
-            ) from e
-        lbx, ubx = model.bounds()
-        return BuiltNLP(model, solver, lbx, ubx, np.array(lbg), np.array(ubg), time.perf_counter() - start)
+        lay, eps = model.layout, self.settings.complementarity_eps
 
-    def initial_guess(self, instance: Instance, guess: Guess = "manual") -> np.ndarray:
-        """x0 for ``guess``: a name in GUESS_NAMES, an (N+1, 3) placement, an x, or a SolveResult."""
-        return initial_guess_vector(self.model_for(instance), instance, guess)
+        # ---- complementarity: z (1 − z) ≤ ε drives each relaxed binary to 0 or 1 ----
+        def complementarity(x: Any) -> list[tuple[Any, float, float]]:
+            return [(x[i] * (1 - x[i]), -np.inf, eps) for i in range(lay.z_start, lay.n_vars)]
+
+        options = self.settings.casadi_options(warm)
+        return build_nlp(model, f"mpcc_n{model.n_books}", self.settings.plugin, options, complementarity)
 
     def solve(
         self, instance: Instance, guess: Guess | Mapping[str, Any] = "manual", trial: int = 1
