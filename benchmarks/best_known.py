@@ -5,7 +5,7 @@
     python evaluate.py ... --reference runs/best_known ...    # its verified objectives count
 
 The best known objective of a test instance is the lowest verified objective over every method
-in ``--refs`` (:func:`policies.report.best_known`). Where that placement moves no stored book the
+in ``--refs`` (:func:`bookplace.evaluation.tables.best_known`). Where that placement moves no stored book the
 exact MIBLP certifies it in a fraction of a second, so SCIP runs only on the instances whose best
 known moves something (cost > ``--moves`` px²), ``--n`` of them evenly spaced in seed order.
 
@@ -42,10 +42,10 @@ def _starts(items: list[tuple[int, dict, list | None]]) -> dict[int, tuple[str, 
     Two starts: the exact re-solve (modes, rotations and normals fixed) from the best-known
     placement, which turns that placement into a full model vector; and ``best_of_starts``. Runs in
     a child process."""
+    from bookplace.policies.best_of import ExactFromPlacement
+    from bookplace.policies.pipelines import _exact
+    from bookplace.policies.registry import make_policy
     from bookshelf_env.instance import Instance
-    from policies.best_of import ExactFromPlacement
-    from policies.pipelines import _exact
-    from policies.registry import make_policy
 
     policy = make_policy("best_of_starts", n_books=Instance.from_dict(items[0][1]).n_books)
     resolve = ExactFromPlacement(_exact(max_iter=None))
@@ -87,12 +87,12 @@ def main() -> None:
     if a.n < 1 or a.time_limit <= 0:
         ap.error("--n must be >= 1 and --time-limit > 0")
 
-    import evaluate
+    import bookplace.evaluation as evaluate
+    from bookplace.evaluation import tables as report
     from bookshelf_env.verify import Tolerances
-    from policies import report
     from solvers.miqp import MIQPSettings, solve_exact_miblp
 
-    args = evaluate.Args(n_test=a.n_test, n_books=a.n_books)
+    args = evaluate.EvalConfig(n_test=a.n_test, n_books=a.n_books)
     tests = evaluate.test_set(args)
     wanted = [{"n_books": a.n_books, "seed": s, "theta": inst.theta.tolist()} for s, inst in tests]
     try:

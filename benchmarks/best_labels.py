@@ -14,7 +14,7 @@ dropped constant depends on Θ only), and rows/s per core of the last ``train.py
 the directory. With ``--mpcc DIR`` the stored MPCC labels of the same seeds are compared (their
 ``success`` column), and whether the best run's own ``mpcc_manual`` verdicts agree with them.
 
-``--interleave K`` times one row of each label (``learners.labels.label_instance``: generation,
+``--interleave K`` times one row of each label (``bookplace.collect.label_instance``: generation,
 solves, verifies, pinned QP) on seeds 0..K-1 in one process, alternating which label goes first,
 so both see the same load on a shared machine; rows/s/core is 1 / the mean.
 """
@@ -31,8 +31,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout before an installed copy
 
+from bookplace.evaluation.tables import wilson_interval  # noqa: E402
 from learners.dataset import load  # noqa: E402
-from policies.report import wilson_interval  # noqa: E402
 
 
 def _rate(k: int, n: int) -> str:
@@ -105,7 +105,7 @@ def summary(best_dir: Path, mpcc_dir: Path | None = None) -> str:
 
 def interleaved(n_books: int, n_seeds: int) -> str:
     """Per-row wall clock of the mpcc and best labels on the same seeds, alternating (docstring)."""
-    from learners.labels import label_instance
+    from bookplace.collect import label_instance
 
     for label in ("mpcc", "best"):  # build each label's solvers before timing
         label_instance(0, n_books, label)

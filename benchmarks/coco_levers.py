@@ -17,7 +17,7 @@ exact re-solve alone; its placement is judged by ``verify``. Sources:
 
 Rules are then applied offline (a head of candidates solved before any is judged, taken cheapest
 objective first, then the rest in order; the first that verifies wins, as
-:class:`policies.SolverPolicy` does with ``rank_first``): the share of instances with no verified
+:class:`bookplace.SolverPolicy` does with ``rank_first``): the share of instances with no verified
 candidate (where the MPCC step from the constructive placement answers, and where it fails the
 constructive safety net), the mean verify cost over all instances with the safety stages' cost
 where no candidate verified, candidates solved, and an estimate of the time (the sum of the
@@ -37,8 +37,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bookplace.commands.flags import add_dataclass_arguments, dataclass_values  # noqa: E402
 from bookshelf_env import TEST_SEED_OFFSET, sample_instance, verify  # noqa: E402
-from policies.cli import add_dataclass_arguments, dataclass_values  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -118,9 +118,10 @@ class Members:
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
+    from bookplace.policies.composites import Chained, FromConstructive
+    from bookplace.policies.pipelines import _exact, _mpcc
     from learners.dataset import load
     from learners.knn import KNNConfig, KNNProposer
-    from policies.pipelines import Chained, FromConstructive, _exact, _mpcc
     from solvers.constructive import constructive_placement
     from solvers.pinned_qp import PinnedQP, PinnedQPSettings
 

@@ -4,7 +4,7 @@
         --learner coco_exact_learner
 
 For each size, the first *size* solved rows of ``--data`` train the named learner of
-:mod:`policies.pipelines` (``coco_exact_learner``: coco_miqp_exact's 1000-unit network over the 18
+:mod:`bookplace.policies.pipelines` (``coco_exact_learner``: coco_miqp_exact's 1000-unit network over the 18
 mode bits; ``coco_learner``: the paper's 10 000-unit network over every bit), timed as a whole and
 per epoch; then ``propose(θ, k)`` is timed on held-out Θ (training seeds never exceed the data, the
 queries are the first test instances). Target: inference ≤ 1 ms per query. ``--save DIR`` keeps each
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from bookplace.policies.registry import resolve
 from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, sample_instance
 from learners.dataset import load
-from policies.registry import resolve
 
 
 def query_times(learner, thetas: np.ndarray, k: int, repeat: int = 3) -> tuple[float, float]:
@@ -44,7 +44,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=Path("runs/data/n3_best"))
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 5000])
-    ap.add_argument("--learner", default="coco_exact_learner", help="a learner factory of policies.pipelines")
+    ap.add_argument("--learner", default="coco_exact_learner", help="a learner factory of the pipelines")
     ap.add_argument("--k", type=int, default=20, help="candidates per query (coco_miqp_exact ranks 20)")
     ap.add_argument("--queries", type=int, default=400)
     ap.add_argument("--save", type=Path, default=None)
@@ -63,7 +63,7 @@ def main() -> None:
         if len(train.theta) < size:
             print(f"| {a.learner} | {size} | only {len(train.theta)} solved rows: skipped |")
             continue
-        learner = resolve(f"policies.pipelines:{a.learner}")()
+        learner = resolve(f"bookplace.policies.pipelines:{a.learner}")()
         t0 = time.perf_counter()
         learner.fit(train)
         seconds = time.perf_counter() - t0

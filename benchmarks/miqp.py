@@ -24,8 +24,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bookplace.policies.composites import StartedMIQP  # noqa: E402
 from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, sample_instance, verify  # noqa: E402
-from policies.pipelines import StartedMIQP  # noqa: E402
 from solvers.miqp import MIQPSettings, MIQPSolver, solve_exact_miblp  # noqa: E402
 from solvers.mpcc import MPCCSolver  # noqa: E402
 from solvers.pinned_qp import PinnedQP  # noqa: E402

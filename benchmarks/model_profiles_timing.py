@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
+from bookplace import make_policy
+from bookplace.collect import solved_training_set
+from bookplace.policies.registry import fitted_learner
 from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, sample_instance, verify
-from learners.dataset import solved_training_set
-from policies import make_policy
-from policies.registry import fitted_learner
 
 
 def main() -> None:

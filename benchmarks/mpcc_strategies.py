@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
+from bookplace import make_policy
+from bookplace.commands.flags import add_dataclass_arguments, dataclass_values
+from bookplace.policies.mpcc_strategies import MPCC_STRATEGIES
 from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, sample_instance, verify
-from policies import make_policy
-from policies.cli import add_dataclass_arguments, dataclass_values
-from policies.pipelines import MPCC_STRATEGIES
 
 VARIANTS = (
     "mpcc_manual:ipopt",
@@ -91,16 +91,16 @@ def build(args: Args) -> dict[str, object]:
         learner = None
         if method.startswith(("knn", "bc")):
             if method not in learners:
+                from bookplace import policy_spec
+                from bookplace.policies.registry import resolve
                 from learners.dataset import load
-                from policies import policy_spec
-                from policies.registry import resolve
 
                 data = load(args.data).solved(args.size)
                 if len(data.theta) < args.size:
                     raise SystemExit(f"{args.data} has {len(data.theta)} solved rows, fewer than {args.size}")
                 spec = policy_spec(method)
                 if spec.cache is not None:  # slow to fit (BC): cached beside the data, as evaluate.py does
-                    from policies import fitted_learner
+                    from bookplace import fitted_learner
 
                     path = args.data.parent / "learners" / f"{spec.cache}_n3_{args.size}"
                     learners[method] = fitted_learner(method, data, path, n_books=3)

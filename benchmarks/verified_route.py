@@ -23,10 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bookplace import fitted_learner, make_policy, policy_spec  # noqa: E402
+from bookplace.commands.flags import add_dataclass_arguments, dataclass_values  # noqa: E402
+from bookplace.policies.registry import learner_cache  # noqa: E402
 from bookshelf_env import TEST_SEED_OFFSET, sample_instance, verify  # noqa: E402
-from policies import fitted_learner, make_policy, policy_spec  # noqa: E402
-from policies.cli import add_dataclass_arguments, dataclass_values  # noqa: E402
-from policies.registry import learner_cache  # noqa: E402
 
 
 @dataclass(frozen=True)

@@ -1,29 +1,54 @@
-"""Dataset rows: what one labelled instance holds and how each label source makes it.
+"""Collect (MIPLearn's first step): solve many seeded instances offline with a label policy and store
+them as a dataset (:mod:`learners.dataset`), in parallel worker processes or on Ray, resumably.
 
-A row is the instance of a seed (``sample_instance(default_rng(seed))``), its Θ, the label
-solver's model solution x and multipliers, the placement, the 130-vector of binaries
-(:mod:`solvers.miqp` layout), objective, solver status and time, the verify verdict (success,
-feasible, stable, violation kinds) and the pinned QP of the label (found, objective, time).
-:mod:`learners.dataset` stores rows in shards; this module only makes them, in worker processes.
+A row is the instance of a seed (``sample_instance(default_rng(seed))``), its Θ, the label policy's
+model solution x and multipliers, the placement, the 130-vector of binaries (:mod:`solvers.miqp`
+layout), objective, solver status and time, the verify verdict (success, feasible, stable,
+violation kinds) and the pinned QP of the label (found, objective, time): the columns
+:data:`learners.dataset.COLUMNS`.
 
-Label ``"best"`` (:class:`policies.best_of.BestOfStarts`) fills the same columns from the winning
-start, and :data:`BEST_COLUMNS` from all of them. Its ``solve_time`` is the wall clock of every
-start; when the winner is the constructive placement, which has no model vector, ``x`` (and so
-``binaries``) is built from its poses (:func:`solvers.guesses.guess_from_placement`); ``lam_x`` and
-``lam_g`` are NaN unless an MPCC start won.
+Labels: ``"mpcc"`` (default): the policy ``mpcc_manual`` (the exact MPCC from the manual guess,
+IPOPT, tens of ms), mapped to modes and first-match sections; ``"miqp"``: ``miqp_full`` (the full
+MIQP with SCIP, about 1 s with its MPCC start); ``"best"``: several starts
+(:class:`bookplace.policies.best_of.BestOfStarts`), each judged by verify; the row holds the
+cheapest verified one, and :data:`learners.dataset.BEST_COLUMNS` which start won and every start's
+verdict, objective and time. Its spec has a ``"best"`` entry the others lack, so its datasets never
+mix with theirs. Its ``solve_time`` is the wall clock of every start; when the winner is the
+constructive placement, which has no model vector, ``x`` (and so ``binaries``) is built from its
+poses (:func:`solvers.guesses.guess_from_placement`); ``lam_x`` and ``lam_g`` are NaN unless an
+MPCC start won.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import time
-from typing import Any
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 
-LABELS = ("mpcc", "miqp", "best")
+from bookshelf_env.generator import TEST_SEED_OFFSET
+from learners.dataset import (
+    FORMAT_VERSION,
+    LABELS,
+    Dataset,
+    ShardJob,
+    check_spec,
+    load,
+    plan_shards,
+    read_meta,
+    shard_status,
+    write_shard,
+)
+
 # each label source is a policy of the composition layer: the MPCC from the manual guess, or the
-# full MIQP started from that MPCC's solution (policies.pipelines.StartedMIQP); "best" is the
-# cheapest verified answer of several starts (policies.best_of.BestOfStarts, no registry name)
+# full MIQP started from that MPCC's solution (bookplace.policies.composites.StartedMIQP); "best" is the
+# cheapest verified answer of several starts (bookplace.policies.best_of.BestOfStarts, no registry name)
 LABEL_POLICIES = {"mpcc": "mpcc_manual", "miqp": "miqp_full"}
 
 
@@ -39,11 +64,11 @@ def _solvers(label: str, miqp_time_limit: float, n_books: int) -> dict[str, Any]
         _SOLVERS["pinned"] = PinnedQP()
     key = (label, miqp_time_limit, n_books)
     if key not in _SOLVERS and label == "best":
-        from policies.best_of import BestOfStarts
+        from bookplace.policies.best_of import BestOfStarts
 
         _SOLVERS[key] = BestOfStarts(n_books)
     if key not in _SOLVERS:
-        from policies import make_policy
+        from bookplace.policies.registry import make_policy
 
         options = {"time_limit": miqp_time_limit} if label == "miqp" else {}
         _SOLVERS[key] = make_policy(LABEL_POLICIES[label], n_books=n_books, **options)
@@ -127,46 +152,6 @@ def start_columns(best_of: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-COLUMNS = (
-    "seed",
-    "theta",
-    "x",
-    "lam_x",
-    "lam_g",
-    "placement",
-    "binaries",
-    "objective",
-    "found",
-    "status",
-    "solve_time",
-    "success",
-    "feasible",
-    "stable",
-    "violations",
-    "pinned_found",
-    "pinned_objective",
-    "pinned_time",
-)
-# label "best" only: which start won, and per start (in the spec's "best"]["starts"] order) verify's
-# verdict, the objective (px², NaN without a placement), the solver's claim, whether the start's
-# safety net (the constructive placement) answered, and its wall clock in s including the verify
-BEST_COLUMNS = (
-    "label_start",
-    "start_success",
-    "start_objective",
-    "start_found",
-    "start_fallback",
-    "start_time",
-)
-
-
-def columns_for(label: str) -> tuple[str, ...]:
-    """The columns every shard of a ``label`` dataset holds."""
-    if label not in LABELS:
-        raise ValueError(f"unknown label {label!r}; known: {LABELS}")
-    return COLUMNS + BEST_COLUMNS if label == "best" else COLUMNS
-
-
 _N_ROWS: dict[int, int] = {}
 
 
@@ -180,3 +165,261 @@ def _mpcc_rows(n_books: int) -> int:
                           [f for f in FAMILIES if f not in ("B", "D")])  # fmt: skip
         _N_ROWS[n_books] = len(rows) + model.layout.n_binaries
     return _N_ROWS[n_books]
+
+
+# ---- the dataset: configuration, shards, the driver ----
+BACKENDS = ("process", "ray")
+
+
+@dataclass(frozen=True)
+class GenerationConfig:
+    """What to generate; everything except ``n``, ``jobs``, ``backend``, ``ray_address``, ``max_shards``
+    and ``progress`` is the spec."""
+
+    n: int = 1000  # rows (instances), seeds seed_start .. seed_start + n − 1
+    n_books: int = 3  # N stored books
+    label: Literal["mpcc", "miqp", "best"] = "mpcc"
+    seed_start: int = 0
+    shard_size: int = 50  # rows per shard file
+    jobs: int = 2  # worker processes (or Ray CPUs)
+    backend: Literal["process", "ray"] = "process"
+    # backend "ray" only: None starts a private local Ray with `jobs` CPUs (or joins $RAY_ADDRESS's
+    # cluster); "auto" or "host:port" joins a running cluster (`ray start`), whose CPUs then decide
+    ray_address: str | None = None
+    miqp_time_limit: float = 60.0  # s, per instance when label == "miqp"
+    max_shards: int | None = None  # stop after writing this many new shards (tests, budgets)
+    progress: bool = True  # tqdm bar
+
+    def __post_init__(self) -> None:
+        for name in ("n", "n_books", "shard_size", "jobs"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"GenerationConfig.{name} must be an int >= 1, got {v!r}")
+        if not isinstance(self.seed_start, int) or self.seed_start < 0:
+            raise ValueError(f"GenerationConfig.seed_start must be an int >= 0, got {self.seed_start!r}")
+        if self.seed_start < TEST_SEED_OFFSET < self.seed_start + self.n:
+            raise ValueError(
+                f"seeds {self.seed_start}..{self.seed_start + self.n - 1} cross TEST_SEED_OFFSET = "
+                f"{TEST_SEED_OFFSET}: training seeds must stay below it and test seeds at or above it"
+            )
+        if self.label not in LABELS:
+            raise ValueError(f"GenerationConfig.label must be one of {LABELS}, got {self.label!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"GenerationConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.ray_address is not None and (not isinstance(self.ray_address, str) or not self.ray_address):
+            raise ValueError(
+                f"GenerationConfig.ray_address must be None or a non-empty str, got {self.ray_address!r}"
+            )
+        if self.ray_address is not None and self.backend != "ray":
+            raise ValueError(
+                f"GenerationConfig.ray_address ({self.ray_address!r}) needs backend='ray', "
+                f"got {self.backend!r}"
+            )
+        if not np.isfinite(self.miqp_time_limit) or self.miqp_time_limit <= 0:
+            raise ValueError(
+                f"GenerationConfig.miqp_time_limit must be positive, got {self.miqp_time_limit!r}"
+            )
+        if self.max_shards is not None and (not isinstance(self.max_shards, int) or self.max_shards < 0):
+            raise ValueError(
+                f"GenerationConfig.max_shards must be None or an int >= 0, got {self.max_shards!r}"
+            )
+
+    def spec(self) -> dict[str, Any]:
+        """The settings a stored dataset must share to be resumed or loaded."""
+        from bookshelf_env import GeneratorConfig, Tolerances
+        from solvers.miqp import MIQPSettings
+        from solvers.model import ModelConfig
+        from solvers.mpcc import MPCCSettings
+        from solvers.pinned_qp import PinnedQPSettings
+        from solvers.relaxation import GridConfig
+
+        spec: dict[str, Any] = {
+            "format_version": FORMAT_VERSION,
+            "n_books": self.n_books,
+            "label": self.label,
+            "seed_start": self.seed_start,
+            "shard_size": self.shard_size,
+            "generator": _jsonable(asdict(GeneratorConfig(n_books=self.n_books))),
+            "model": _jsonable(asdict(ModelConfig())),
+            "grid": _jsonable(asdict(GridConfig())),
+            "mpcc": _jsonable(asdict(MPCCSettings())),
+            # "polish" was a PinnedQPSettings switch (always off for labels) before the polish became a
+            # pipeline step; it stays in the spec so datasets written before still load
+            "pinned_qp": _jsonable({**asdict(PinnedQPSettings()), "polish": False}),
+            # the success column depends on these; the early stop at rest gives identical verdicts
+            # (tests/test_fast_verify.py), so it is no part of what a dataset must share
+            "verify": _jsonable({k: v for k, v in asdict(Tolerances()).items() if k != "early_stop"}),
+        }
+        if self.label == "miqp":
+            spec["miqp"] = _jsonable(asdict(MIQPSettings(time_limit=self.miqp_time_limit)))
+        if self.label == "best":  # a key the other labels' specs lack: their datasets stay as they were
+            from bookplace.policies.best_of import BestOfSettings
+
+            spec["best"] = _jsonable(BestOfSettings().spec())
+        return spec
+
+
+def _jsonable(value: Any) -> Any:
+    """A JSON round-trip-stable view (tuples become lists, numbers stay numbers)."""
+    return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+def plan(config: GenerationConfig, directory: str | Path) -> list[ShardJob]:
+    """All shards of the dataset ``config`` describes (done or not), in seed order."""
+    c = config
+    return plan_shards(c.seed_start, c.n, c.shard_size, c.n_books, c.label, directory)
+
+
+def solve_shard(job: ShardJob, miqp_time_limit: float = 60.0) -> tuple[str, int, float]:
+    """Label a shard's seeds and write it atomically; returns (name, rows, seconds)."""
+    start = time.perf_counter()
+    seeds = range(job.first, job.first + job.count)
+    rows = [label_instance(seed, job.n_books, job.label, miqp_time_limit) for seed in seeds]
+    write_shard(job, rows)
+    return job.name, len(rows), time.perf_counter() - start
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[str, int, float]]:
+    if config.backend == "ray":
+        try:
+            import ray
+        except ImportError as e:
+            raise ImportError(
+                "the ray backend needs Ray: pip install 'bookplace[cluster]' (or pip install ray)"
+            ) from e
+        started_here = not ray.is_initialized()
+        address = config.ray_address or os.environ.get("RAY_ADDRESS")
+        if started_here and address:  # a running cluster: num_cpus may not be given when joining one
+            ray.init(address=address, log_to_driver=False)
+        elif started_here:  # "local": a private instance, even when `ray start` runs on this machine
+            # (ray.init() would join that cluster and then refuse num_cpus)
+            ray.init(address="local", num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
+        try:
+            remote = ray.remote(num_cpus=1)(solve_shard)
+            pending = [remote.remote(job, config.miqp_time_limit) for job in todo]
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(done[0])
+        finally:
+            if started_here:
+                ray.shutdown()
+        return
+    if config.jobs == 1:
+        for job in todo:
+            yield solve_shard(job, config.miqp_time_limit)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from bookplace.workers import die_with_parent
+
+    ctx = multiprocessing.get_context("spawn")  # no forked casadi / pymunk state
+    with ProcessPoolExecutor(
+        max_workers=config.jobs, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
+        futures = [pool.submit(solve_shard, job, config.miqp_time_limit) for job in todo]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+
+def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
+    """Generate (or resume) the dataset in ``directory``; returns a summary.
+
+    Raises:
+        DatasetMismatchError: ``directory`` holds a dataset generated with other settings.
+    """
+    from tqdm import tqdm
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    meta_path = directory / "meta.json"
+    spec = config.spec()
+    if meta_path.exists():
+        check_spec(read_meta(directory)["spec"], spec, directory)
+    meta = {
+        "spec": spec,
+        "n": config.n,
+        "git_commit": _git_commit(),
+        "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    tmp = meta_path.with_name(".tmp-meta.json")
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, meta_path)
+    jobs = plan(config, directory)
+    status = {j.name: shard_status(j) for j in jobs}
+    corrupt = sorted(name for name, v in status.items() if v == "corrupt")
+    pending = [j for j in jobs if status[j.name] != "done"]
+    todo = pending if config.max_shards is None else pending[: config.max_shards]
+    start = time.perf_counter()
+    rows = 0
+    bar = tqdm(
+        total=config.n,
+        initial=config.n - sum(j.count for j in pending),
+        disable=not config.progress,
+        desc=f"labels ({config.label})",
+        unit="inst",
+    )
+    with bar:
+        for name, count, _ in _run_jobs(config, todo):
+            status[name] = "done"
+            rows += count
+            bar.update(count)
+    elapsed = time.perf_counter() - start
+    done = sum(1 for v in status.values() if v == "done")
+    return {
+        "rows_written": rows,
+        "seconds": elapsed,
+        "rows_per_s": rows / elapsed if elapsed > 0 else 0.0,
+        "shards_done": done,
+        "shards_total": len(jobs),
+        "complete": done == len(jobs),
+        "corrupt_shards": corrupt,  # found on resume; labelled again unless max_shards stopped first
+    }
+
+
+def solved_training_set(
+    directory: str | Path, size: int, n_books: int = 3, jobs: int = 1, label: str = "mpcc"
+) -> Dataset:
+    """The first ``size`` verified-successful rows (by seed) of a dataset in ``directory`` labelled
+    by ``label`` (:data:`LABELS`; "mpcc", the paper's, by default).
+
+    Data size counts solved training instances, as in the paper. Missing rows are labelled
+    (resumably) until ``size`` solved ones exist: each round re-estimates the solved rate from what
+    was labelled so far and asks for 15 % more rows than it predicts.
+    """
+    directory = Path(directory)
+    have, rows, rate, shard = 0, 0, 0.6, 50
+    for _ in range(10):
+        if (directory / "meta.json").exists():
+            shard = read_meta(directory)["spec"]["shard_size"]
+            data = load(directory, allow_partial=True)
+            have, rows = int(data["success"].sum()), len(data)
+            rate = max(0.05, float(data["success"].mean())) if rows else rate
+        if have >= size:
+            break
+        n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
+        print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
+        generate(GenerationConfig(n=n, n_books=n_books, label=label, jobs=jobs, shard_size=shard), directory)
+    train = load(directory, allow_partial=True).solved(size)
+    if len(train.theta) < size:
+        raise RuntimeError(f"{directory} yields only {len(train.theta)} solved rows, fewer than {size}")
+    train.meta["directory"] = str(directory)
+    return train

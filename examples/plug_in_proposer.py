@@ -5,7 +5,7 @@
 A proposer is any object with ``propose(theta, k) -> list`` of candidates, best first, that the
 solver accepts as initial guesses: for the MPCC an (N+1, 3) placement, a full solution vector x,
 or a guess name; for the pinned QP a binary vector. ``SolverPolicy`` tries them in order, stops at
-the first one ``verify`` accepts and counts the trials; ``policies.register_policy`` gives the
+the first one ``verify`` accepts and counts the trials; ``bookplace.register_policy`` gives the
 policy a name, so ``make_policy("mpcc_gaps")`` and ``evaluate.py --methods mpcc_gaps`` build it.
 The factory is registered by its import path, which worker processes (``--jobs 2``) can resolve.
 
@@ -22,10 +22,10 @@ import argparse
 
 import numpy as np
 
-import evaluate
+from bookplace import SolverPolicy, register_policy
+from bookplace.commands import evaluate
 from bookshelf_env import Instance, Shelf, shelf_for
 from bookshelf_env.geometry import vertices
-from policies import SolverPolicy, register_policy
 from solvers.mpcc import MPCCSolver
 
 

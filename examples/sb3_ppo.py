@@ -21,11 +21,11 @@ import gymnasium as gym
 import numpy as np
 
 import bookshelf_env  # noqa: F401  registers BookPlace-v0
-import evaluate
+from bookplace import SolverPolicy, register_policy
+from bookplace.commands import evaluate
 from bookshelf_env import action_to_placement
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import objective
-from policies import SolverPolicy, register_policy
 from solvers.result import SolveResult
 
 

@@ -1,7 +1,7 @@
 """Solvers for the book placement MIBLP: leaves, each ``solve(instance, guess, trial) -> SolveResult``.
 
 No solver builds another; chaining them (a learner's candidates, a start, a polish, a fallback) is
-the composition layer's job (:mod:`policies`).
+the composition layer's job (:mod:`bookplace.policies`).
 
 - :mod:`solvers.model`: the MIBLP as data (layout, bounds, rows A–L, objective, exact checks);
 - :mod:`solvers.relaxation`: the piecewise-McCormick relaxation (grids, binary layout, chords);

@@ -15,7 +15,7 @@ objective enters as t ≥ f, min t; SCIP's NLP is disabled, see MIQPSettings). W
 benchmarks/miqp_results.md): without one SCIP found no feasible point in 60 s on 4/4 instances; a
 pinned-QP result for a binary vector is completed into a full MIQP start, bare bits are a partial
 start. Which bits (the MPCC's solution, the before-scene) is the composition layer's choice
-(:mod:`policies`); this solver builds no other. :func:`solve_exact_miblp` offers the exact MIBLP
+(:mod:`bookplace.policies`); this solver builds no other. :func:`solve_exact_miblp` offers the exact MIBLP
 (nonconvex quadratic rows, no approximation) to SCIP for a certified global bound.
 
 SCIP options (forwarded verbatim through ``scip_params``): ``"limits/time"``, ``"limits/gap"``,
@@ -299,7 +299,7 @@ class MIQPSolver:
         partial start), or the :class:`SolveResult` of :class:`solvers.pinned_qp.PinnedQP` for such a
         vector, whose relaxation point completes the bits into a full start (the fast route, measured
         in benchmarks/miqp_results.md). Where the start comes from is the caller's choice
-        (:mod:`policies` maps the MPCC's solution to bits and runs the pinned QP first).
+        (:mod:`bookplace.policies` maps the MPCC's solution to bits and runs the pinned QP first).
         """
         start = time.perf_counter()
         h = self.build(instance)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bookplace import SolverPolicy
 from bookshelf_env import GeneratorConfig, sample_instance
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import verify
-from policies import SolverPolicy
 from solvers.admm import MIQP_PARTS, ADMMSettings, ADMMSolver, miqp_rows, nlp_rows
 from solvers.bonmin import BonminSettings, BonminSolver
 from solvers.model import BookshelfModel, ModelConfig

@@ -94,7 +94,7 @@ def test_an_old_pickle_artifact_is_refused_unread(tmp_path, kind):
 
 
 def test_the_registry_refuses_an_old_cached_artifact_and_a_save_replaces_it(tmp_path):
-    from policies.registry import fitted_learner
+    from bookplace.policies.registry import fitted_learner
 
     folder, marker = tmp_path / "cache", tmp_path / "MARKER"
     folder.mkdir()
@@ -193,8 +193,8 @@ def test_a_coco_checkpoint_loads_with_weights_only(tmp_path):
 
 def test_evaluate_refits_an_old_cached_learner_instead_of_reading_it(tmp_path):
     """evaluate.py's learner cache: a pickle artifact is replaced by a fit, and its payload never runs."""
+    from bookplace import fitted_learner
     from learners.base import ArrayData
-    from policies import fitted_learner
 
     marker = tmp_path / "MARKER"
     folder = tmp_path / "knn_cache"

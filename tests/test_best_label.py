@@ -8,17 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import train
-from bookshelf_env import GeneratorConfig, sample_instance, verify
-from learners.dataset import (
-    BEST_COLUMNS,
-    COLUMNS,
-    DatasetMismatchError,
-    GenerationConfig,
-    generate,
-    load,
-)
-from policies.best_of import (
+from bookplace.collect import GenerationConfig, generate
+from bookplace.commands import train
+from bookplace.policies.best_of import (
     START_NAMES,
     BestOfSettings,
     BestOfStarts,
@@ -26,6 +18,8 @@ from policies.best_of import (
     pick_winner,
     start_policy,
 )
+from bookshelf_env import GeneratorConfig, sample_instance, verify
+from learners.dataset import BEST_COLUMNS, COLUMNS, DatasetMismatchError, load
 from solvers.result import SolveResult
 
 TIE = BestOfSettings().tie_px2
@@ -197,8 +191,9 @@ def test_the_ray_backend_writes_the_same_best_rows(datasets, tmp_path):
 
 
 def test_best_of_starts_is_a_method_whose_every_solver_gets_the_model():
-    from policies import make_policy
-    from policies.registry import policy_spec, solver_leaves
+    from bookplace import make_policy
+    from bookplace.policies.composites import solver_leaves
+    from bookplace.policies.registry import policy_spec
 
     assert policy_spec("best_of_starts").needs_before_scene
     leaves = solver_leaves(make_policy("best_of_starts", model="physical"))

@@ -4,10 +4,10 @@ guesses lay it down (and verify accepts the result), or nothing fits and they sa
 import numpy as np
 import pytest
 
+from bookplace import make_policy
 from bookshelf_env import verify
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
-from policies import make_policy
 from solvers.constructive import ConstructiveSolver, constructive_placement
 from solvers.guesses import guess_from_placement, initial_guess_vector, lay_down_tall_in_hand
 from solvers.model import BookshelfModel

@@ -12,15 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bookplace.collect import GenerationConfig, generate
 from bookshelf_env import TEST_SEED_OFFSET
-from learners.dataset import (
-    FORMAT_VERSION,
-    CorruptShardError,
-    DatasetMismatchError,
-    GenerationConfig,
-    generate,
-    load,
-)
+from learners.dataset import FORMAT_VERSION, CorruptShardError, DatasetMismatchError, load
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-import evaluate
+from bookplace.commands import evaluate
+from bookplace.evaluation import tables as report
 from bookshelf_env import Instance, verify
-from policies import report
 
 FIELDS = {
     "method", "data_size", "seed", "theta", "instance", "placement", "verified_success",
@@ -75,7 +75,7 @@ def test_a_data_driven_method_makes_its_training_data_on_demand(tmp_path):
     out = tmp_path / "eval"
     argv = ["--methods", "knn_mpcc", "--sizes", "2", "--n-test", "2", "--data-dir", str(data_dir),
             "--out", str(out)]  # fmt: skip
-    from learners.dataset import GenerationConfig, generate
+    from bookplace.collect import GenerationConfig, generate
 
     generate(GenerationConfig(n=4, shard_size=2, jobs=1, progress=False), data_dir / "n3_mpcc")
     evaluate.main(argv)
@@ -102,11 +102,11 @@ def test_a_rerun_with_another_n_or_setting_computes_new_records(tmp_path):
     assert len(n2) == 2 and {r["identity"] for r in n2}.isdisjoint({r["identity"] for r in first})
     for rec in n2:
         assert len(rec["theta"]) == 5 * 2 + 2
-    from policies import register_policy
+    from bookplace import register_policy
 
-    register_policy("constructive_alias", "policies.pipelines:mpcc_constructive", overwrite=True)
+    register_policy("constructive_alias", "bookplace.policies.pipelines:mpcc_constructive", overwrite=True)
     evaluate.main([*base, "--methods", "constructive_alias"])
-    register_policy("constructive_alias", "policies.pipelines:constructive", overwrite=True)
+    register_policy("constructive_alias", "bookplace.policies.pipelines:constructive", overwrite=True)
     evaluate.main([*base, "--methods", "constructive_alias"])  # another factory under the same id
     alias = [r for r in _records(out / "results.jsonl") if r["method"] == "constructive_alias"]
     assert len(alias) == 4 and len({r["identity"] for r in alias}) == 2
@@ -188,8 +188,8 @@ def _summary_rows(out):
 
 def _fit_knn(tmp_path, target="x"):
     """A KNN artifact as train.py fit writes it, on a 4-row N = 3 dataset; returns its folder."""
-    import train
-    from learners.dataset import GenerationConfig, generate
+    from bookplace.collect import GenerationConfig, generate
+    from bookplace.commands import train
 
     data = tmp_path / "data"
     if not (data / "meta.json").exists():

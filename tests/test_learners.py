@@ -135,8 +135,8 @@ def test_coco_fit_to_saves_the_artifact_and_removes_its_checkpoint(tmp_path):
 
 def test_a_budgeted_coco_fit_saves_an_unfinished_artifact_that_a_cache_finishes(tmp_path, monkeypatch):
     pytest.importorskip("torch")
+    from bookplace.policies import registry
     from learners.coco import CoCoConfig, CoCoProposer
-    from policies import registry
 
     data, train = _random_strategies(seed=3)
     config = CoCoConfig(hidden=16, epochs=4, patience=50, batch_size=8)

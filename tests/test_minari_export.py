@@ -6,9 +6,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from bookplace.collect import GenerationConfig, generate
 from bookshelf_env import Shelf, verify
 from bookshelf_env.env import FAILURE_REWARD, action_to_placement, placement_to_action
-from learners.dataset import GenerationConfig, generate, load
+from learners.dataset import load
 from solvers.constructive import constructive_placement
 
 minari = pytest.importorskip("minari")
@@ -124,7 +125,7 @@ def test_without_minari_the_error_names_the_extra(monkeypatch, tmp_path):
 
 
 def test_the_cli_exports_a_method_and_reports_its_success(tmp_path, capsys):
-    import train
+    from bookplace.commands import train
 
     code = train.main(
         ["export-minari", "--method", "constructive", "--n", "3", "--dataset-id", "test/cli-v0",

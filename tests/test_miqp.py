@@ -110,7 +110,7 @@ def test_settings_reject_bad_values():
 
 def test_miqp_with_mpcc_start_is_self_consistent_with_the_pinned_qp():
     inst = sample_instance(np.random.default_rng(1))
-    from policies.pipelines import StartedMIQP
+    from bookplace.policies.composites import StartedMIQP
     from solvers.mpcc import MPCCSolver
 
     started = StartedMIQP(MIQPSolver(MIQPSettings(time_limit=30)), PinnedQP(), MPCCSolver())

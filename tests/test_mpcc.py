@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
+from bookplace import SolverPolicy
 from bookshelf_env.env import action_to_placement
 from bookshelf_env.geometry import Book, Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import verify
-from policies import SolverPolicy
 from solvers.model import ModelConfig
 from solvers.mpcc import MPCCSettings, MPCCSolver
 from solvers.result import SolveResult

@@ -7,12 +7,14 @@ import json
 import numpy as np
 import pytest
 
+from bookplace import make_policy
+from bookplace.collect import GenerationConfig, generate
+from bookplace.policies.composites import Cascade
+from bookplace.policies.mpcc_strategies import MPCC_STRATEGIES, mpcc_solver
 from bookshelf_env import TEST_SEED_OFFSET, sample_instance, verify
 from learners.base import ArrayData
-from learners.dataset import COLUMNS, FORMAT_VERSION, DatasetMismatchError, GenerationConfig, generate, load
+from learners.dataset import COLUMNS, FORMAT_VERSION, DatasetMismatchError, load
 from learners.knn import KNNConfig, KNNProposer
-from policies import make_policy
-from policies.pipelines import MPCC_STRATEGIES, Cascade, mpcc_solver
 from solvers.mpcc import MPCCSettings, MPCCSolver
 from solvers.result import SolveResult
 from tests.scenes import easy_instance
@@ -36,7 +38,9 @@ def test_unknown_strategy_is_refused_with_the_known_names():
 
 
 def test_evaluate_flag_is_validated_and_recorded(tmp_path):
-    from evaluate import Args, parse_args, record
+    from bookplace.commands.evaluate import parse_args
+    from bookplace.evaluation import EvalConfig as Args
+    from bookplace.evaluation import record
 
     with pytest.raises(ValueError, match="unknown MPCC strategy"):
         Args(mpcc_strategy="nope")
@@ -125,7 +129,7 @@ def _scene():
 
 
 def test_solver_policy_counts_candidates_not_attempts():
-    from policies import SolverPolicy
+    from bookplace import SolverPolicy
 
     inst, good, bad = _scene()
     first, second = Scripted(bad), Scripted(good)
@@ -135,7 +139,7 @@ def test_solver_policy_counts_candidates_not_attempts():
 
 
 def test_rounds_try_every_candidate_with_the_first_solver_before_the_second():
-    from policies import SolverPolicy
+    from bookplace import SolverPolicy
 
     inst, good, bad = _scene()
     first, second = Scripted(bad), Scripted(good)

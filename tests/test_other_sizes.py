@@ -7,10 +7,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import evaluate
+from bookplace import make_policy
+from bookplace.collect import GenerationConfig, generate
+from bookplace.commands import evaluate
 from bookshelf_env import GeneratorConfig, Instance, sample_instance, shelf_for, verify
-from learners.dataset import GenerationConfig, generate, load
-from policies import make_policy
+from learners.dataset import load
 
 SIZES = [2, 5]
 

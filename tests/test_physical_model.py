@@ -175,32 +175,59 @@ def test_paper_rows_are_the_default_and_the_physical_rows_only_add_or_tighten():
 
 
 # ---- the profile through the composition layer and evaluate.py ----
-@pytest.mark.parametrize(
-    "name", ["mpcc_manual", "mpcc_constructive", "admm", "knn_exact", "knn_miqp_exact", "miqp_full_exact"]
-)
-def test_make_policy_gives_every_solver_leaf_the_model_profile(name):
-    from policies import make_policy
-    from policies.registry import solver_leaves
+def _every_leaf(obj, seen=None) -> list:
+    """Every object with a model_config reachable through any attribute, list, tuple or dict: the
+    brute-force walk the composites' parts() walk must agree with."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen or isinstance(obj, (str, bytes, int, float, np.ndarray, type)) or obj is None:
+        return []
+    seen.add(id(obj))
+    out = [obj] if hasattr(obj, "model_config") else []
+    if isinstance(obj, dict):
+        children = list(obj.values())
+    elif isinstance(obj, (list, tuple, set)):
+        children = list(obj)
+    else:
+        children = list(getattr(obj, "__dict__", {}).values())
+    for child in children:
+        if type(child).__module__.split(".")[0] in ("bookplace", "solvers", "builtins"):
+            out += _every_leaf(child, seen)
+    return out
 
-    learner = object()  # factories only store it; nothing is proposed here
-    kwargs = {"learner": learner} if "knn" in name else {}
-    assert all(leaf.model_config == ModelConfig() for leaf in solver_leaves(make_policy(name, **kwargs)))
-    leaves = solver_leaves(make_policy(name, model="physical", **kwargs))
-    assert leaves and all(leaf.model_config == ModelConfig.physical() for leaf in leaves)
+
+def test_make_policy_gives_every_solver_leaf_of_every_builtin_the_model_profile():
+    from types import SimpleNamespace
+
+    from bookplace import available_policies, make_policy, policy_spec
+    from bookplace.policies.builtins import BUILTINS
+    from bookplace.policies.composites import solver_leaves
+
+    learner = SimpleNamespace(member_x_=np.zeros((1, 1)))  # factories only store it; nothing is proposed
+    names = [b["name"] for b in BUILTINS]
+    assert names and set(names) <= set(available_policies())
+    for name in names:
+        kwargs = {"learner": learner} if policy_spec(name).needs_data else {}
+        paper, physical = make_policy(name, **kwargs), make_policy(name, model="physical", **kwargs)
+        leaves = solver_leaves(physical)
+        assert {id(x) for x in leaves} == {id(x) for x in _every_leaf(physical)}, name
+        assert all(leaf.model_config == ModelConfig() for leaf in solver_leaves(paper)), name
+        assert all(leaf.model_config == ModelConfig.physical() for leaf in leaves), name
+        if name != "constructive":  # the rule-based baseline has no model
+            assert leaves, name
     with pytest.raises(ValueError, match="profile"):
-        make_policy(name, model="wobbly", **kwargs)
+        make_policy("knn_exact", model="wobbly", learner=learner)
 
 
 def test_evaluate_records_the_model_and_a_rerun_with_the_other_model_computes_anew():
-    import evaluate
-    from policies import policy_spec
+    import bookplace.evaluation as evaluation
+    from bookplace import policy_spec
 
     spec = policy_spec("mpcc_manual")
-    paper = evaluate.Args(methods=("mpcc_manual",), model="paper")
-    physical = evaluate.Args(methods=("mpcc_manual",), model="physical")
-    assert evaluate.run_identity(paper, spec) != evaluate.run_identity(physical, spec)
+    paper = evaluation.EvalConfig(methods=("mpcc_manual",), model="paper")
+    physical = evaluation.EvalConfig(methods=("mpcc_manual",), model="physical")
+    assert evaluation.run_identity(paper, spec) != evaluation.run_identity(physical, spec)
     with pytest.raises(ValueError, match="--model"):
-        evaluate.Args(model="glued")
+        evaluation.EvalConfig(model="glued")
 
 
 SEEDS = range(1_000_000, 1_000_006)
@@ -214,7 +241,7 @@ def seeded():
 
 
 def test_physical_mpcc_claims_are_verified_on_seeded_instances(seeded):
-    from policies import make_policy
+    from bookplace import make_policy
 
     policy = make_policy("mpcc_constructive", model="physical")
     claimed = verified_claims = 0

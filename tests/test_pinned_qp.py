@@ -35,7 +35,7 @@ def test_own_mpcc_label_gives_a_feasible_qp_and_polish_restores_exactness(labell
 
 
 def test_the_polish_chain_answers_with_the_polished_point_and_keeps_the_raw_one(labelled):
-    from policies.pipelines import Chained
+    from bookplace.policies.composites import Chained
 
     inst, bits, _ = labelled[3]
     res = Chained(PinnedQP(), ExactPolisher()).solve(inst, bits)

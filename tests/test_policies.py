@@ -5,9 +5,8 @@ import json
 import numpy as np
 import pytest
 
-import evaluate
-from bookshelf_env import TEST_SEED_OFFSET, Instance, sample_instance, verify
-from policies import (
+import bookplace.evaluation as evaluation
+from bookplace import (
     SolverPolicy,
     available_policies,
     describe_policies,
@@ -15,6 +14,8 @@ from policies import (
     policy_spec,
     register_policy,
 )
+from bookplace.commands import evaluate
+from bookshelf_env import TEST_SEED_OFFSET, Instance, sample_instance, verify
 from solvers.result import SolveResult
 
 FAST_NO_DATA = ["constructive", "mpcc_zero", "mpcc_manual", "mpcc_constructive"]
@@ -52,7 +53,7 @@ def _same_as_evaluate(name, tmp_path, offsets=range(5)):
 
 
 def test_every_builtin_is_listed_with_what_it_needs():
-    from policies.pipelines import BUILTINS
+    from bookplace.policies.builtins import BUILTINS
 
     names = available_policies()
     # every built-in policy that needs no training data is compared with evaluate.py below
@@ -93,7 +94,7 @@ def test_unknown_names_and_missing_data_are_refused_clearly():
     with pytest.raises(ValueError, match="import path"):
         register_policy("bad_path", "not a path")
     with pytest.raises(ValueError, match="lowercase"):
-        register_policy("Bad-Name", "policies.pipelines:constructive")
+        register_policy("Bad-Name", "bookplace.policies.pipelines:constructive")
 
 
 def test_a_data_driven_policy_is_built_from_data_or_a_fitted_learner():
@@ -150,7 +151,7 @@ def test_a_closure_registration_is_refused_for_worker_processes(tmp_path):
     )
     assert not policy_spec("closure_policy").portable
     with pytest.raises(ValueError, match="import path"):
-        evaluate.run(evaluate.Args(methods=("closure_policy",), n_test=1, jobs=2, out=tmp_path))
+        evaluation.run(evaluation.EvalConfig(methods=("closure_policy",), n_test=1, jobs=2, out=tmp_path))
     evaluate.main(["--methods", "closure_policy", "--n-test", "1", "--out", str(tmp_path), "--pictures", "0"])
     assert _records(tmp_path / "results.jsonl")[0]["verified_success"]
 
@@ -227,7 +228,7 @@ def library():
 @pytest.mark.parametrize("name", ["knn_exact", "knn_exact_cheapest", "knn_miqp_exact", "coco_miqp_exact"])
 def test_the_exact_routes_end_in_verified_placements(name, library):
     """Learner → (pinned QP →) exact re-solve: success without the fallback on most, with it on all."""
-    from policies import fitted_learner
+    from bookplace import fitted_learner
 
     tests = [sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i)) for i in range(8)]
     learner = fitted_learner(name, library)  # fitted once (CoCo's training is the slow part)
@@ -247,7 +248,7 @@ def test_the_exact_routes_end_in_verified_placements(name, library):
 def test_the_pinned_qp_then_exact_resolve_chain_verifies_on_seeded_instances(library):
     """No fallback, no learner: each instance's own verified label's bits → pinned QP (cells free) →
     exact re-solve → verify."""
-    from policies.pipelines import Chained
+    from bookplace.policies.composites import Chained
     from solvers.exact import ExactResolver
     from solvers.mpcc import MPCCSolver
     from solvers.pinned_qp import PinnedQP, PinnedQPSettings
@@ -269,7 +270,7 @@ def test_the_pinned_qp_then_exact_resolve_chain_verifies_on_seeded_instances(lib
 def test_coco_members_with_solutions_orders_bits_then_stored_solutions_and_dispatches_by_kind():
     """coco_miqp_exact's candidates: the first rows' bits, the first rows' stored x, the other rows'
     bits; a binary vector goes to the pinned-QP chain, a stored solution to the exact re-solve."""
-    from policies.pipelines import BitsOrSolution, MembersWithSolutions, StoredSolution
+    from bookplace.policies.composites import BitsOrSolution, MembersWithSolutions, StoredSolution
 
     class Rows:  # a fitted CoCo learner's member interface
         member_bits_ = np.arange(10)[:, None] * np.ones((1, 4), dtype=np.int8)

@@ -5,9 +5,10 @@ import csv
 import numpy as np
 import pytest
 
+from bookplace.evaluation import figures
+from bookplace.evaluation import tables as report
 from bookshelf_env import Book, Instance, Shelf, verify
 from bookshelf_env.render import VIOLATION_COLOURS, render_scene
-from policies import report
 
 
 def test_wilson_intervals_match_known_values():
@@ -94,7 +95,7 @@ def test_the_gap_is_to_the_lowest_verified_objective_of_any_method_or_the_refere
 
 
 def test_the_report_writes_every_figure_as_png_and_pdf_with_failures_drawn(tmp_path):
-    paths = report.write_plots(_records(), tmp_path, pictures=1)
+    paths = figures.write_plots(_records(), tmp_path, pictures=1)
     stems = {"success_vs_data", "solve_times", "shelves_knn_mpcc", "shelves_constructive",
              "failures_knn_mpcc", "failures_constructive"}  # fmt: skip
     assert {p.name for p in paths} == {f"{s}.{ext}" for s in stems for ext in ("png", "pdf")}

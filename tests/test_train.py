@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-import train
+from bookplace.commands import train
 from learners.knn import KNNProposer
 
 

@@ -1,21 +1,16 @@
 """The composition layer: named policies built from solver leaves and learners.
 
-    from policies import make_policy, available_policies
-    policy = make_policy("mpcc_constructive")            # Θ only, no training data
-    result = policy.solve(instance)                       # a SolveResult; judge it with verify
-    action, _ = policy.predict(obs)                       # SB3-style, from the observation Θ
-    knn = make_policy("knn_mpcc", data=learners.dataset.load(DIR).solved(1000))
-
-:mod:`policies.registry` holds the names (``make_policy``, ``available_policies``,
+:mod:`~bookplace.policies.registry` holds the names (``make_policy``, ``available_policies``,
 ``register_policy``, factories by import path so they reach worker processes);
-:mod:`policies.pipelines` the built-in pipelines; :mod:`policies.solver_policy` the
-:class:`SolverPolicy` that tries a proposer's candidates in order; :mod:`policies.paper` the
-paper's Table I figures; :mod:`policies.report` the tables and figures of ``evaluate.py`` (Wilson
-intervals, the paper's points, PNG and PDF); :mod:`policies.cli` the dataclass → argparse mapping
-of the scripts.
+:mod:`~bookplace.policies.pipelines` the built-in factories and :mod:`~bookplace.policies.builtins`
+their entries; :mod:`~bookplace.policies.composites` the composite solvers and proposers;
+:mod:`~bookplace.policies.mpcc_strategies` the MPCC strategies; :mod:`~bookplace.policies.solver_policy`
+the :class:`SolverPolicy` that tries a proposer's candidates in order;
+:mod:`~bookplace.policies.best_of` the labeller from several starts; :mod:`~bookplace.policies.paper`
+the paper's Table I figures.
 """
 
-from policies.registry import (
+from bookplace.policies.registry import (
     PolicySpec,
     available_policies,
     describe_policies,
@@ -26,7 +21,7 @@ from policies.registry import (
     policy_spec,
     register_policy,
 )
-from policies.solver_policy import SolverPolicy, result_action
+from bookplace.policies.solver_policy import SolverPolicy, result_action
 
 __all__ = [
     "PolicySpec",

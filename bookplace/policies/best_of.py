@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from bookplace.policies.solver_policy import SolverPolicy
 from bookshelf_env.generator import shelf_for
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import Verdict, verify
-from policies.solver_policy import SolverPolicy
 from solvers.result import SolveResult
 
 START_NAMES = ("mpcc_manual", "mpcc_constructive", "exact_constructive")
@@ -60,8 +60,9 @@ class BestOfSettings:
 
     def spec(self) -> dict[str, Any]:
         """What a best-labelled dataset depends on beyond the MPCC, model and verify settings (the
-        starts' strategies and caps as :mod:`policies.pipelines` sets them); not yet JSON-normalised."""
-        from policies.pipelines import FAST_STRATEGY, ITERATION_CAP, UNO_ITERATION_CAP, _exact
+        starts' strategies and caps as the pipelines set them); not yet JSON-normalised."""
+        from bookplace.policies.mpcc_strategies import FAST_STRATEGY, ITERATION_CAP, UNO_ITERATION_CAP
+        from bookplace.policies.pipelines import _exact
 
         return {
             "starts": list(self.starts),
@@ -134,6 +135,9 @@ class ExactFromPlacement:
     def __init__(self, resolver: Any) -> None:
         self.solver = resolver
 
+    def parts(self) -> tuple[Any, ...]:
+        return (self.solver,)
+
     def solve(self, instance: Instance, guess: Any, trial: int = 1) -> SolveResult:
         from solvers.guesses import initial_guess_vector
 
@@ -143,8 +147,9 @@ class ExactFromPlacement:
 
 def start_policy(name: str, n_books: int = 3) -> SolverPolicy:
     """The policy of one start of :data:`START_NAMES` for N = ``n_books``."""
-    from policies import pipelines
-    from policies.pipelines import FromConstructive, _exact, _fallbacks
+    from bookplace.policies import pipelines
+    from bookplace.policies.composites import FromConstructive
+    from bookplace.policies.pipelines import _exact, _fallbacks
 
     if name == "exact_constructive":
         return SolverPolicy(
@@ -182,10 +187,9 @@ class BestOfStarts:
     def needs_before_scene(self) -> bool:
         return "mpcc_manual" in self.settings.starts
 
-    @property
-    def policies(self) -> list[SolverPolicy]:
+    def parts(self) -> tuple[SolverPolicy, ...]:
         """Every start's policy, built now (so ``make_policy(model=)`` reaches their solver leaves)."""
-        return [self.policy(name) for name in self.settings.starts]
+        return tuple(self.policy(name) for name in self.settings.starts)
 
     def policy(self, name: str) -> SolverPolicy:
         if name not in self._policies:
@@ -218,5 +222,5 @@ def best_of_starts(*, n_books: int, data: Any = None, learner: Any = None) -> Be
     every start, the cheapest verified answer; a best-known reference on test instances, at the
     price of all three starts."""
     policy = BestOfStarts(n_books=n_books)
-    policy.policies  # noqa: B018 (built now, so that make_policy(model=) reaches their leaves)
+    policy.parts()  # built now, so that make_policy(model=) reaches their leaves
     return policy

@@ -1,13 +1,13 @@
 """Policies by name: ``make_policy(name)``, ``available_policies()``, ``register_policy(name, factory)``.
 
-A policy is a :class:`~policies.solver_policy.SolverPolicy` (or anything with ``solve(instance)``
+A policy is a :class:`~bookplace.policies.solver_policy.SolverPolicy` (or anything with ``solve(instance)``
 and ``predict(obs)``) built by a factory, a callable
 ``factory(*, n_books, data, learner, **options) -> policy``. A factory may be given as an import
 path string ``"package.module:function"``: it is resolved when the policy is made, so the
 registration can be carried to worker processes (``evaluate.py --jobs 2``) as plain data, where a
 callable registered in one process is unknown to the others.
 
-Every built-in entry (:mod:`policies.pipelines`) carries a one-line description, whether it needs
+Every built-in entry (:mod:`bookplace.policies.pipelines`) carries a one-line description, whether it needs
 training data or the before-scene, and the paper's Table I figures where the paper has them.
 """
 
@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from bookplace.policies.composites import solver_leaves
 from solvers.model import ModelConfig
 
 PaperRow = tuple[
@@ -129,7 +130,7 @@ def _load_builtins() -> None:
     """Put the built-in entries first in the registry, once."""
     if _BUILTINS_LOADED:
         return
-    from policies.pipelines import BUILTINS
+    from bookplace.policies.builtins import BUILTINS
 
     user = dict(_REGISTRY)
     _REGISTRY.clear()
@@ -266,32 +267,6 @@ def make_policy(
     if config != ModelConfig():
         use_model(policy, config)
     return policy
-
-
-# the attributes through which the composites of policies.pipelines and SolverPolicy hold solvers
-_PARTS = ("solver", "first", "second", "miqp", "pinned", "mpcc")
-_PART_LISTS = ("leaves", "fallback", "then", "policies")
-
-
-def solver_leaves(policy: Any) -> list[Any]:
-    """Every object under ``policy`` that has a ``model_config`` (the solver leaves), each once."""
-    out: list[Any] = []
-    seen: set[int] = set()
-
-    def visit(obj: Any) -> None:
-        if obj is None or id(obj) in seen:
-            return
-        seen.add(id(obj))
-        if hasattr(obj, "model_config"):
-            out.append(obj)
-        for name in _PARTS:
-            visit(getattr(obj, name, None))
-        for name in _PART_LISTS:
-            for part in getattr(obj, name, None) or ():
-                visit(part)
-
-    visit(policy)
-    return out
 
 
 def use_model(policy: Any, config: ModelConfig) -> Any:

@@ -104,7 +104,9 @@ class SolverPolicy:
         solvers = (self.solver, *self.then)
         return manual or any(bool(getattr(s, "needs_before_scene", False)) for s in solvers)
 
-    needs_instance = needs_before_scene  # the name predict's callers used before
+    def parts(self) -> tuple[Any, ...]:
+        """The solvers this policy runs: the first round's, the further rounds', the fallbacks."""
+        return (self.solver, *self.then, *self.fallback)
 
     def _candidates(self, instance: Instance) -> list[Any]:
         if self.proposer is None:

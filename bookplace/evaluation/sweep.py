@@ -1,0 +1,198 @@
+"""The sweep: every (method, data size) on the test set, records appended to ``results.jsonl`` as
+they come (a rerun resumes: a record is reused when its identity matches), then the summary table
+and the figures.
+
+Success is never a solver's status: every record's ``verified_success`` comes from
+``bookshelf_env.verify``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from typing import Any
+
+from tqdm import tqdm
+
+from bookplace.evaluation.config import EvalConfig
+from bookplace.evaluation.figures import write_plots
+from bookplace.evaluation.identity import env_id, run_identity
+from bookplace.evaluation.records import InputError, load_done, record, record_key, reference_objectives
+from bookplace.evaluation.tables import summarise, write_summary
+from bookplace.evaluation.testset import test_set
+from bookplace.evaluation.training import artifact_meta, trained_learner, training_data
+from bookplace.policies.registry import (
+    PolicySpec,
+    add_spec,
+    available_policies,
+    fitted_learner,
+    learner_cache,
+    make_policy,
+    policy_spec,
+    takes_option,
+)
+from bookshelf_env import Instance, Tolerances
+
+CHUNK = 5  # instances per unit of work: the granularity of progress and of resuming
+# per process: each (method, size, run identity) is built once; the identity keeps a policy of
+# another N, training set, strategy, artifact or factory from being reused by a later call
+_POLICIES: dict[tuple[str, int, str], Any] = {}
+
+
+def policy_for(args: EvalConfig, method: str, size: int, identity: str):
+    """The method's policy for ``size``, built once per process and run ``identity`` (run_identity,
+    computed once by the caller); slow learners are cached on disk."""
+    spec = policy_spec(method)
+    key = (method, size, identity)
+    if key not in _POLICIES:
+        learner = None
+        if spec.needs_data and args.learner_path is not None:
+            learner = trained_learner(args, method)
+        elif spec.needs_data:
+            # a cached artifact is loaded (an old pickle one refitted, never read); the training
+            # data are labelled only when a fit is needed
+            # the paper's MPCC labels keep the cache folder they always had; other labels get their own
+            root = args.data_dir / "learners" / ("" if args.label == "mpcc" else args.label)
+            path = learner_cache(method, root, args.n_books, size)
+            learner = fitted_learner(
+                method, lambda: training_data(args, size), path, n_books=args.n_books, refit_legacy=True
+            )
+        options = {}
+        if args.mpcc_strategy and takes_option(method, "mpcc_strategy"):
+            options["mpcc_strategy"] = args.mpcc_strategy
+        _POLICIES[key] = make_policy(
+            method, n_books=args.n_books, learner=learner, model=args.model, **options
+        )
+    return _POLICIES[key]
+
+
+def _run_chunk(job: tuple[EvalConfig, PolicySpec, int, list[tuple[int, dict]], str]) -> list[dict]:
+    args, spec, size, items, identity = job
+    if spec.name not in available_policies():
+        add_spec(spec)  # a worker process learns an entry registered by import path in the parent
+    policy = policy_for(args, spec.name, size, identity)
+    tolerances = Tolerances.preset(args.env)
+    out = []
+    for seed, inst_dict in items:
+        inst = Instance.from_dict(inst_dict)
+        rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver, tolerances)
+        if args.learner_path is not None and spec.needs_data:
+            rec["learner_path"] = str(args.learner_path)
+        out.append({**rec, "model": args.model, "env": env_id(args.env), "identity": identity})
+    return out
+
+
+def run(args: EvalConfig) -> list[dict]:
+    """Evaluate every (method, size) on the test set, appending to results.jsonl as it goes."""
+    methods = args.methods or tuple(available_policies())
+    if args.learner_path is not None:
+        for method in methods:
+            learner = trained_learner(args, method)  # a mismatched artifact fails here, before any work
+        if not getattr(learner, "finished_", True):
+            trained = len(learner.history_)
+            print(
+                f"note: --learner-path {args.learner_path} is an unfinished fit (the best of {trained} "
+                "epochs trained so far; train.py fit --epochs-this-call): its records are of that network"
+            )
+        sizes: tuple[int, ...] = (artifact_meta(args)["data_size"],)
+    else:
+        sizes = args.sizes
+    tests = test_set(args)  # a bad Θ file fails here, before anything is written
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "results.jsonl"
+    if args.overwrite and path.exists():
+        path.unlink()
+    done = load_done(path)
+    # Rewrite what survived, so a torn line from an interrupted run cannot linger.
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
+    os.replace(tmp, path)
+    jobs = []
+    identities = {}
+    for method in methods:
+        spec = policy_spec(method)
+        identity = identities[method] = run_identity(args, spec)
+        if args.jobs > 1 and not spec.portable:
+            raise ValueError(
+                f"method {method!r} was registered with a factory worker processes cannot import: register "
+                "it by import path (register_policy(name, 'package.module:function')) or use --jobs 1"
+            )
+        if spec.needs_before_scene and args.theta_file is not None:
+            print(f"skipping {method}: it reads the before-scene, which a Θ file does not carry")
+            continue
+        for size in sizes if spec.needs_data else (0,):
+            todo = [(s, i.to_dict()) for s, i in tests if (method, size, s, identity) not in done]
+            if todo and spec.needs_data and args.jobs > 1:
+                policy_for(args, method, size, identity)  # data and learners are made (and cached) once, here
+            jobs += [(args, spec, size, todo[k : k + CHUNK], identity) for k in range(0, len(todo), CHUNK)]
+    total = sum(len(j[3]) for j in jobs)
+    with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
+        if args.jobs == 1:
+            chunks = map(_run_chunk, jobs)
+        else:
+            import multiprocessing as mp
+
+            from bookplace.workers import die_with_parent
+
+            ctx = mp.get_context("spawn")
+            pool = ctx.Pool(args.jobs, initializer=die_with_parent, initargs=(os.getpid(),))
+            chunks = pool.imap_unordered(_run_chunk, jobs)
+        for recs in chunks:
+            for rec in recs:
+                sink.write(json.dumps(rec) + "\n")
+                done[record_key(rec)] = rec
+            sink.flush()
+            bar.update(len(recs))
+        if args.jobs > 1:
+            pool.close()
+    wanted = {s for s, _ in tests}
+    return [
+        r
+        for r in done.values()
+        if r["seed"] in wanted and r["method"] in identities and r.get("identity") == identities[r["method"]]
+    ]
+
+
+def summary_header(model: str = "paper", env: str = "v0") -> str:
+    """The lines above summary.md's table: when, where, which commit, which command, which model and
+    which verifier."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+    except OSError:
+        commit = ""
+    return (
+        f"# Evaluation summary\n\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+        f"{platform.machine()}, {os.cpu_count()} cores, commit {commit or 'unknown'}\n\n"
+        f"Command: `python {' '.join(sys.argv)}`\n\n"
+        f"Model rows: `{model}` (`--model`; `paper` is the paper's Table I setting). "
+        f"Judged by {env_id(env)}'s verifier (`--env {env}`).\n\n"
+    )
+
+
+def evaluate(args: EvalConfig) -> list[dict]:
+    """Run the sweep (or, with ``summary_only``, read its records), write the tables and figures
+    into ``args.out`` and print the table; returns the records summarised."""
+    if args.summary_only:
+        # the last record written per (method, size, seed): a folder rerun with other settings
+        # holds the older ones too
+        latest = {
+            (r["method"], r["data_size"], r["seed"]): r
+            for r in load_done(args.out / "results.jsonl").values()
+        }
+        records = [r for r in latest.values() if not args.methods or r["method"] in args.methods]
+        if not records:
+            raise InputError(f"no records in {args.out / 'results.jsonl'} to summarise")
+    else:
+        records = run(args)
+    rows = summarise(records, args.n_books, reference_objectives(args.reference, records))
+    table = write_summary(rows, args.out, summary_header(args.model, args.env))
+    write_plots(records, args.out, args.n_books, args.pictures)
+    print(table)
+    print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and the figures (PNG and PDF)")
+    return records
