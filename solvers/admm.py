@@ -98,6 +98,12 @@ class ADMMSettings:
     scip_params: Mapping[str, Any] = field(default_factory=dict)  # forwarded verbatim
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)  # forwarded verbatim (casadi names)
 
+    @classmethod
+    def strict(cls, **overrides: Any) -> ADMMSettings:
+        """The strict claim (the project's default before issue 26): the z weight is the big-M and
+        convergence also needs the exact rows A–L at rounded z within 1e-3 (method ``admm_strict``)."""
+        return cls(**{"binary_scale": None, "exact_tol": 1e-3, **overrides})
+
     def __post_init__(self) -> None:
         for name in ("rho", "rho_max", "unit_scale", "binary_scale", "tol", "exact_tol", "time_limit",
                      "miqp_time_limit", "nlp_time_limit"):  # fmt: skip

@@ -167,11 +167,11 @@ def test_policy_tries_candidates_in_rank_order_and_stops_at_the_first_verified()
             return ["bad", "none", "good", "never"][:k]
 
     solver = Recording()
-    result = SolverPolicy(solver, proposer=Ranked(), k=4).solve(inst)
+    result = SolverPolicy(solver, proposer=Ranked(), k=4, stop_on="verify").solve(inst)
     assert solver.seen == ["bad", "none", "good"]
     assert result.trials == 3 and verify(inst, result.placement).success
     assert result.wall_time >= 0.003  # covers the solves (and the verifications)
-    claimed = SolverPolicy(Recording(), proposer=Ranked(), k=4, stop_on="solver").solve(inst)
+    claimed = SolverPolicy(Recording(), proposer=Ranked(), k=4).solve(inst)  # the paper's rule, the default
     assert claimed.trials == 1 and not verify(inst, claimed.placement).success
 
 

@@ -143,7 +143,7 @@ def test_rounds_try_every_candidate_with_the_first_solver_before_the_second():
 
     inst, good, bad = _scene()
     first, second = Scripted(bad), Scripted(good)
-    res = SolverPolicy(first, proposer=Proposer(), k=3, then=(second,)).solve(inst)
+    res = SolverPolicy(first, proposer=Proposer(), k=3, then=(second,), stop_on="verify").solve(inst)
     assert [g for g, _ in first.calls] == ["a", "b", "c"] and second.calls == [("a", 4)]
     assert res.placement is good and res.trials == 4 and res.extras["round"] == 2
     # the named strategy builds exactly that: Uno over the top k, then (capped) IPOPT

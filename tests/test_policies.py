@@ -19,7 +19,9 @@ from bookshelf_env import TEST_SEED_OFFSET, Instance, sample_instance, verify
 from solvers.result import SolveResult
 
 FAST_NO_DATA = ["constructive", "mpcc_zero", "mpcc_manual", "mpcc_constructive"]
-SLOW_NO_DATA = ["admm", "admm_finish", "best_of_starts", "bonmin", "miqp_full", "miqp_full_exact"]
+SLOW_NO_DATA = [
+    "admm", "admm_strict", "admm_finish", "best_of_starts", "bonmin", "miqp_full", "miqp_full_exact"
+]  # fmt: skip
 
 
 def _records(path):
@@ -201,8 +203,10 @@ def test_solver_policy_counts_candidates_and_the_papers_claim():
             return ["claims", "nothing", "nothing"][:k]
 
     inst = sample_instance(np.random.default_rng(0))
-    result = SolverPolicy(Scripted(), proposer=Three(), k=3).solve(inst)
-    assert result.trials == 3 and not result.found  # the last candidate is returned
+    paper = SolverPolicy(Scripted(), proposer=Three(), k=3).solve(inst)  # the paper's rule by default
+    assert paper.trials == 1 and paper.found and paper.extras["stop_on"] == "solver"
+    result = SolverPolicy(Scripted(), proposer=Three(), k=3, stop_on="verify").solve(inst)
+    assert result.trials == 3 and not result.found  # nothing verifies: the last candidate is returned
     assert result.extras["any_claimed"]  # but the first one's solver claimed success
 
 

@@ -48,6 +48,8 @@ def record(
         "solve_time_s": result.wall_time,
         "solver_time_s": result.solver_time,
         "trials": result.trials,
+        "iterations": result.iterations,  # the solver's own (ADMM: its iterations, the paper's trials)
+        "stop_on": result.extras.get("stop_on"),  # the candidate loop's rule: "solver" (paper's) or "verify"
         "solver": solver,
         "mpcc_strategy": result.extras.get("mpcc_strategy"),  # None for methods without an MPCC
         "time_split_s": result.extras.get("time_split"),

@@ -14,13 +14,19 @@ import platform
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
 from bookplace.evaluation.config import EvalConfig
 from bookplace.evaluation.figures import write_plots
-from bookplace.evaluation.identity import env_id, run_identity
+from bookplace.evaluation.identity import (
+    changed_inputs,
+    env_id,
+    identity_hash,
+    identity_inputs,
+)
 from bookplace.evaluation.records import InputError, load_done, record, record_key, reference_objectives
 from bookplace.evaluation.tables import summarise, write_summary
 from bookplace.evaluation.testset import test_set
@@ -113,9 +119,13 @@ def run(args: EvalConfig) -> list[dict]:
     os.replace(tmp, path)
     jobs = []
     identities = {}
+    known = load_identities(args.out)
     for method in methods:
         spec = policy_spec(method)
-        identity = identities[method] = run_identity(args, spec)
+        inputs = identity_inputs(args, spec)
+        identity = identities[method] = identity_hash(inputs)
+        known[identity] = inputs
+        report_stale(method, identity, inputs, done.values(), known)
         if args.jobs > 1 and not spec.portable:
             raise ValueError(
                 f"method {method!r} was registered with a factory worker processes cannot import: register "
@@ -129,8 +139,10 @@ def run(args: EvalConfig) -> list[dict]:
             if todo and spec.needs_data and args.jobs > 1:
                 policy_for(args, method, size, identity)  # data and learners are made (and cached) once, here
             jobs += [(args, spec, size, todo[k : k + CHUNK], identity) for k in range(0, len(todo), CHUNK)]
+    write_identities(args.out, known)
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
+        pool = None
         if args.jobs == 1:
             chunks = map(_run_chunk, jobs)
         else:
@@ -141,20 +153,66 @@ def run(args: EvalConfig) -> list[dict]:
             ctx = mp.get_context("spawn")
             pool = ctx.Pool(args.jobs, initializer=die_with_parent, initargs=(os.getpid(),))
             chunks = pool.imap_unordered(_run_chunk, jobs)
-        for recs in chunks:
-            for rec in recs:
-                sink.write(json.dumps(rec) + "\n")
-                done[record_key(rec)] = rec
-            sink.flush()
-            bar.update(len(recs))
-        if args.jobs > 1:
-            pool.close()
+        try:
+            for recs in chunks:
+                for rec in recs:
+                    sink.write(json.dumps(rec) + "\n")
+                    done[record_key(rec)] = rec
+                sink.flush()
+                bar.update(len(recs))
+        finally:
+            if pool is not None:  # an error or an interrupt ends the workers with the parent's loop
+                pool.terminate()
+                pool.join()
     wanted = {s for s, _ in tests}
     return [
         r
         for r in done.values()
         if r["seed"] in wanted and r["method"] in identities and r.get("identity") == identities[r["method"]]
     ]
+
+
+IDENTITIES_FILE = "identities.json"  # identity -> its inputs, for every identity a run in --out used
+
+
+def load_identities(out: Path) -> dict[str, Any]:
+    """The identities a folder's earlier runs recorded (empty when there are none or it is unreadable)."""
+    try:
+        known = json.loads((out / IDENTITIES_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+    return known if isinstance(known, dict) else {}
+
+
+def write_identities(out: Path, known: dict[str, Any]) -> None:
+    tmp = out / f".{IDENTITIES_FILE}.tmp"
+    tmp.write_text(json.dumps(known, sort_keys=True))
+    os.replace(tmp, out / IDENTITIES_FILE)
+
+
+def report_stale(method: str, identity: str, inputs: dict, records: Any, known: dict[str, Any]) -> None:
+    """Say so when ``--out`` holds records of ``method`` made under other settings: they stay in
+    results.jsonl, are not reused, and the method is computed anew (never mixed)."""
+    stale: dict[str | None, int] = {}
+    for r in records:
+        if r["method"] == method and r.get("identity") != identity:
+            stale[r.get("identity")] = stale.get(r.get("identity"), 0) + 1
+    for old, count in stale.items():
+        if old in known:
+            changed = changed_inputs(known[old], inputs)
+            why = (
+                "changed: "
+                + ", ".join(changed[:6])
+                + (f" and {len(changed) - 6} more" if len(changed) > 6 else "")
+            )
+        else:
+            why = (
+                "made before this folder recorded its settings (an older version, or another solver default)"
+            )
+        print(
+            f"note: {count} stored records of {method} were made under other settings ({why}); they are "
+            "kept in results.jsonl but not reused: computing anew"
+        )
 
 
 def summary_header(model: str = "paper", env: str = "v0") -> str:

@@ -156,6 +156,7 @@ def start_policy(name: str, n_books: int = 3) -> SolverPolicy:
             FromConstructive(ExactFromPlacement(_exact())),
             guess=None,
             shelf=shelf_for(n_books),
+            stop_on="verify",  # the safety net answers when verify rejects the re-solve
             fallback=_fallbacks(mpcc_step=False),  # the MPCC from that placement is a start of its own
         )
     if name in START_NAMES:  # a built-in policy's own factory (the registry sits above this module)
@@ -213,6 +214,7 @@ class BestOfStarts:
         extras = {
             **win.result.extras,
             "best_of": {"start": win.name, "outcomes": outcomes, "verdict": win.verdict},
+            "stop_on": "verify",  # the cheapest answer verify accepts
         }
         return replace(win.result, wall_time=time.perf_counter() - start, extras=extras)
 

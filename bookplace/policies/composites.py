@@ -19,7 +19,7 @@ follows ``parts()`` and nothing else: a composite without it hides its leaves.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, is_dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -196,9 +196,11 @@ class MembersWithSolutions:
     then the binary vectors of the rest; ``k`` candidates in all."""
 
     def __init__(self, coco: Any, head_bits: int = 3, n_solutions: int = 5) -> None:
-        if getattr(coco, "member_x_", None) is None:
+        config = getattr(coco, "config", None)
+        keeps_x = getattr(config, "propose_from", None) == "nearest" and getattr(config, "keep_x", False)
+        if getattr(coco, "member_x_", None) is None and not keeps_x:
             raise ValueError(
-                "MembersWithSolutions needs a fitted CoCo learner with CoCoConfig(propose_from='nearest', "
+                "MembersWithSolutions needs a CoCo learner with CoCoConfig(propose_from='nearest', "
                 "keep_x=True): it proposes its members' stored solutions"
             )
         if not (
@@ -240,3 +242,43 @@ def solver_leaves(policy: Any) -> list[Any]:
 
     visit(policy)
     return out
+
+
+def structure(policy: Any) -> dict[str, Any]:
+    """What decides ``policy``'s answers, as JSON-able data: each node's type, its settings (dataclass
+    attributes such as ``settings`` and ``model_config``) and plain parameters (``k``, ``stop_on``,
+    ``rank_first``, a guess's name, ...), its proposer's, and its ``parts()`` in order.
+
+    Private attributes (caches), fitted ones (ending in ``_``) and the last result are left out: a
+    run's identity holds the structure of a freshly built policy, and its training data apart.
+    """
+
+    def node(obj: Any, seen: set[int]) -> dict[str, Any]:
+        seen = seen | {id(obj)}
+        parts = obj.parts() if hasattr(obj, "parts") else ()
+        out: dict[str, Any] = {"type": f"{type(obj).__module__}.{type(obj).__qualname__}"}
+        for name, value in sorted(vars(obj).items()):
+            if name.startswith("_") or name.endswith("_") or name == "last_result" or id(value) in seen:
+                continue
+            if is_dataclass(value) and not isinstance(value, type):
+                out[name] = asdict(value)
+            elif value is None or isinstance(value, _PLAIN):
+                out[name] = value
+            elif isinstance(value, tuple | list) and all(isinstance(v, _PLAIN) for v in value):
+                out[name] = list(value)
+            elif _ours(value) and not any(value is p for p in parts):
+                out[name] = node(value, seen)
+        if parts:
+            out["parts"] = [node(p, seen) for p in parts]
+        return out
+
+    return node(policy, set())
+
+
+_PLAIN = (bool, int, float, str)
+
+
+def _ours(obj: Any) -> bool:
+    """An object of the project's own packages (a solver, proposer or composite), not data."""
+    top = type(obj).__module__.split(".")[0]
+    return top in ("bookplace", "solvers", "learners", "bookshelf_env") and hasattr(obj, "__dict__")

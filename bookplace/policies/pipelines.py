@@ -69,6 +69,14 @@ def admm(*, n_books: int, data: Any = None, learner: Any = None, finish: bool | 
     return SolverPolicy(ADMMSolver(ADMMSettings(finish=finish)), guess="manual", shelf=shelf_for(n_books))
 
 
+def admm_strict(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
+    """ADMM with the strict claim (ours, the project's earlier default): the z weight is the big-M and
+    the claim also needs the exact rows at rounded z within 1e-3 (``ADMMSettings.strict()``)."""
+    from solvers.admm import ADMMSettings, ADMMSolver
+
+    return SolverPolicy(ADMMSolver(ADMMSettings.strict()), guess="manual", shelf=shelf_for(n_books))
+
+
 def admm_finish(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
     return admm(n_books=n_books, finish=True)
 
@@ -131,10 +139,25 @@ def _pinned_qp() -> Any:
 
 
 def learner_mpcc(
+    *,
+    n_books: int,
+    data: Any = None,
+    learner: Any,
+    k: int = 3,
+    mpcc_strategy: str = PAPER_STRATEGY,
+    stop_on: str = "solver",
+) -> SolverPolicy:
+    """A learner's top k continuous guesses as MPCC warm starts (knn_mpcc: the paper's Algorithm 1,
+    which stops at the first candidate the solver solves; ``stop_on="verify"``: at the first one the
+    verifier accepts, ours)."""
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k, stop_on=stop_on)
+
+
+def learner_mpcc_verified(
     *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = PAPER_STRATEGY
 ) -> SolverPolicy:
-    """A learner's top k continuous guesses as MPCC warm starts (knn_mpcc, bc_mpcc: Algorithm 1)."""
-    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
+    """:func:`learner_mpcc` with verify in the loop (knn_mpcc_verified, bc_mpcc: ours)."""
+    return learner_mpcc(n_books=n_books, learner=learner, k=k, mpcc_strategy=mpcc_strategy, stop_on="verify")
 
 
 def knn_learner_duals() -> Any:
@@ -146,21 +169,29 @@ def knn_learner_duals() -> Any:
 def knn_mpcc_fast(
     *, n_books: int, data: Any = None, learner: Any, k: int = 3, mpcc_strategy: str = FAST_STRATEGY_TOP_K
 ) -> SolverPolicy:
-    """The neighbours' stored primal-dual solutions (x, lam_x, lam_g) as MPCC starts, fast strategy."""
-    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k)
+    """The neighbours' stored primal-dual solutions (x, lam_x, lam_g) as MPCC starts, fast strategy,
+    verify in the loop (ours)."""
+    return mpcc_policy(mpcc_strategy, shelf_for(n_books), proposer=learner, k=k, stop_on="verify")
 
 
-def miqp_from_learner(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
-    """A binary-vector learner's top k into the pinned QP (knn_miqp, coco_miqp)."""
-    return SolverPolicy(_pinned_qp(), proposer=learner, k=k, shelf=shelf_for(n_books))
+def miqp_from_learner(
+    *, n_books: int, data: Any = None, learner: Any, k: int = 10, stop_on: str = "solver"
+) -> SolverPolicy:
+    """A binary-vector learner's top k into the pinned QP (knn_miqp, coco_miqp: the paper's loop stops
+    at the first QP-feasible candidate; ``stop_on="verify"``: at the first one verify accepts, ours)."""
+    return SolverPolicy(_pinned_qp(), proposer=learner, k=k, shelf=shelf_for(n_books), stop_on=stop_on)
+
+
+def miqp_from_learner_verified(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
+    """:func:`miqp_from_learner` with verify in the loop (knn_miqp_verified, coco_miqp_verified: ours)."""
+    return miqp_from_learner(n_books=n_books, learner=learner, k=k, stop_on="verify")
 
 
 def knn_miqp_polish(*, n_books: int, data: Any = None, learner: Any, k: int = 10) -> SolverPolicy:
     from solvers.polish import ExactPolisher
 
-    return SolverPolicy(
-        Chained(_pinned_qp(), ExactPolisher()), proposer=learner, k=k, shelf=shelf_for(n_books)
-    )
+    solver = Chained(_pinned_qp(), ExactPolisher())
+    return SolverPolicy(solver, proposer=learner, k=k, shelf=shelf_for(n_books), stop_on="verify")
 
 
 def bc_direct(*, n_books: int, data: Any = None, learner: Any) -> SolverPolicy:
@@ -207,6 +238,7 @@ def verified_route(
         proposer=proposer,
         k=k,
         shelf=shelf_for(n_books),
+        stop_on="verify",
         fallback=_fallbacks(mpcc_step) if fallback else None,
         rank_first=rank_first,
     )

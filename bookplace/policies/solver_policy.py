@@ -1,8 +1,9 @@
 """A solver (plus an optional warm-start proposer) acting as a policy, stable-baselines3 style.
 
 ``SolverPolicy.solve(instance)`` tries its initial guesses in order (the proposer's top k, or the
-one fixed guess) and returns the first result whose placement ``verify`` accepts (or, with
-``stop_on="solver"``, the first the solver calls found), with ``trials`` its 1-based index and
+one fixed guess) and returns the first result the solver calls found (``stop_on="solver"``, the
+default and the paper's rule), or with ``stop_on="verify"`` the first whose placement ``verify``
+accepts (an oracle the paper did not have: our routes' rule), with ``trials`` its 1-based index and
 the wall time of the whole call: proposal, solves and the verifications that choose between
 candidates (the last candidate is returned whatever its verdict, so it is not verified here).
 ``extras["any_claimed"]`` says whether any candidate's solver status was success (the paper's
@@ -46,10 +47,10 @@ class SolverPolicy:
         k: number of candidates to ask the proposer for.
         shelf: the shelf an observation refers to (Θ does not carry it); default: the env's shelf
             for the observation's N (``bookshelf_env.shelf_for``, 176 × 110 px for N = 3).
-        stop_on: ``"verify"`` (default) stops at the first candidate whose placement
-            ``bookshelf_env.verify`` accepts; ``"solver"`` at the first the solver calls found
-            (the paper's rule). Either way the wall time covers the proposal, every solve and
-            every verification up to the stop.
+        stop_on: ``"solver"`` (default, the paper's rule) stops at the first candidate the solver
+            calls found; ``"verify"`` at the first whose placement ``bookshelf_env.verify`` accepts
+            (ours). Either way the wall time covers the proposal, every solve and every
+            verification up to the stop; ``extras["stop_on"]`` records the rule.
         then: further rounds: solvers that each try every candidate again, in order, after the
             previous round's solver had none accepted (e.g. Uno over the top k, then IPOPT over
             them). ``trials`` then counts the (candidate, round) attempts up to the returned one:
@@ -73,7 +74,7 @@ class SolverPolicy:
         proposer: Proposer | None = None,
         k: int = 1,
         shelf: Shelf | None = None,
-        stop_on: str = "verify",
+        stop_on: str = "solver",
         fallback: Solver | Sequence[Solver] | None = None,
         then: Sequence[Solver] = (),
         rank_first: int = 1,
@@ -186,6 +187,7 @@ class SolverPolicy:
         extras = {
             **result.extras,
             "any_claimed": claimed,
+            "stop_on": self.stop_on,
             "fallback_used": fallback_used,
             "fallback_stage": stage_used,
             "round": None if stage_used else round_,
