@@ -3,6 +3,7 @@
     python evaluate.py --quick --out runs/quick          # a few minutes on 2 cores
     python evaluate.py --methods knn_exact knn_mpcc --out runs/full   # 400 test instances
     python evaluate.py --methods knn_mpcc --learner-path runs/learners/knn_n3   # a trained artifact
+    python evaluate.py --fidelity --jobs 2 --out runs/fidelity --readme README.md   # Table I, row by row
     python evaluate.py --help                            # every flag
 
 A thin command line: the flags are the fields of :class:`bookplace.evaluation.EvalConfig`, the work

@@ -124,11 +124,6 @@ def render_scene(
     return np.asarray(image, dtype=np.uint8)
 
 
-def save_png(image: np.ndarray, path: str) -> None:
-    """Write an RGB array as a PNG file."""
-    Image.fromarray(image).save(path)
-
-
 class HumanWindow:
     """A pygame window that shows RGB frames (``render_mode="human"``), opened on the first frame.
 

@@ -34,15 +34,21 @@ def test_bonmin_returns_within_its_limit_and_prints_nothing(bonmin, capfd, offse
 
 
 def test_bonmin_answers_again_after_a_call_was_cut_off(bonmin):
-    inst = _instance(2)
-    bonmin.solve(inst, "manual")  # cut off: the child is killed and a fresh one started
-    # what is tested is that a fresh child answers, not how fast: 2.9 s on a quiet machine, past
-    # Bonmin's own 14 s share of a 20 s limit on a loaded one (CI, 2026-12-18)
-    easy = BonminSolver(BonminSettings(time_limit=90.0))
+    from dataclasses import replace
+
+    bonmin.solve(_instance(1), "manual")  # a child that has answered (or been cut off) before
+    before = bonmin._child.pid
+    assert bonmin.solve(_instance(2), "manual").status == "wall-clock limit"
+    restarted = bonmin._child
+    assert restarted.pid != before and restarted.poll() is None  # killed, and a fresh one started
+    # the same solver, its restarted child asked again: what is tested is that it answers, not how
+    # fast (2.9 s on a quiet machine, past Bonmin's own 14 s share of a 20 s limit on a loaded one)
+    bonmin.settings = replace(bonmin.settings, time_limit=90.0)
     try:
-        result = easy.solve(_instance(6), "manual")
+        result = bonmin.solve(_instance(6), "manual")
     finally:
-        easy.close()
+        bonmin.settings = replace(bonmin.settings, time_limit=2.0)
+    assert bonmin._child is restarted  # the answer came from the restarted child
     assert result.found and result.status != "wall-clock limit"
 
 

@@ -14,6 +14,7 @@ USAGE = """Benchmark sweep: methods × training sizes × a fixed seeded test set
     python evaluate.py --quick --out runs/quick          # a few minutes on 2 cores
     python evaluate.py --methods knn_exact knn_mpcc --out runs/full   # 400 test instances
     python evaluate.py --methods knn_mpcc --learner-path runs/learners/knn_n3   # a trained artifact
+    python evaluate.py --fidelity --jobs 2 --out runs/fidelity --readme README.md   # Table I, row by row
 
 Writes into --out: results.jsonl (one record per method, data size and instance; a rerun resumes
 where it stopped), summary.md and summary.csv (success as judged by the project's verifier with its
@@ -27,6 +28,10 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
     parser = argparse.ArgumentParser(description=USAGE, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_dataclass_arguments(parser, EvalConfig)
     values = dataclass_values(parser.parse_args(argv), EvalConfig)
+    if values["fidelity"]:
+        from bookplace.evaluation.fidelity import fidelity_methods
+
+        values["methods"] = values["methods"] or fidelity_methods()
     if values["quick"]:
         values["n_test"] = min(values["n_test"], 20)
         values["sizes"] = (100,)

@@ -50,6 +50,17 @@ class EvalConfig:
     quick: bool = field(
         default=False, metadata={"help": "20 instances, 100 training instances, the quick methods"}
     )
+    fidelity: bool = field(
+        default=False,
+        metadata={
+            "help": "the fidelity run: every Table I row of the paper, its variants and our departures "
+            "(bookplace.policies.paper.FIDELITY_ROWS) at --sizes; fidelity.md compares them"
+        },
+    )
+    readme: Path | None = field(
+        default=None,
+        metadata={"help": "also write the fidelity table between this file's results markers (README.md)"},
+    )
     pictures: int = field(default=3, metadata={"help": "solved shelves drawn per method"})
     mpcc_strategy: str = field(
         default="",

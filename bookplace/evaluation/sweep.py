@@ -20,6 +20,7 @@ from typing import Any
 from tqdm import tqdm
 
 from bookplace.evaluation.config import EvalConfig
+from bookplace.evaluation.fidelity import write_fidelity
 from bookplace.evaluation.figures import write_plots
 from bookplace.evaluation.identity import (
     changed_inputs,
@@ -88,7 +89,10 @@ def _run_chunk(job: tuple[EvalConfig, PolicySpec, int, list[tuple[int, dict]], s
         rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver, tolerances)
         if args.learner_path is not None and spec.needs_data:
             rec["learner_path"] = str(args.learner_path)
-        out.append({**rec, "model": args.model, "env": env_id(args.env), "identity": identity})
+        label = args.label if spec.needs_data else None  # the training labels' source
+        out.append(
+            {**rec, "model": args.model, "env": env_id(args.env), "label": label, "identity": identity}
+        )
     return out
 
 
@@ -251,6 +255,9 @@ def evaluate(args: EvalConfig) -> list[dict]:
     rows = summarise(records, args.n_books, reference_objectives(args.reference, records))
     table = write_summary(rows, args.out, summary_header(args.model, args.env))
     write_plots(records, args.out, args.n_books, args.pictures)
+    fidelity = write_fidelity(records, args.out, args.n_books, args.readme)
     print(table)
+    if fidelity:
+        print("\n" + fidelity)
     print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and the figures (PNG and PDF)")
     return records
