@@ -1,13 +1,17 @@
 """Plug your own warm-start proposer into a policy and evaluate.py: the whole recipe.
 
-    python examples/plug_in_proposer.py --n-test 20 --out runs/plugin --jobs 2
+    python -m examples.plug_in_proposer --n-test 20 --out runs/plugin --jobs 2
+
+Run it as a module from the repository root: the policy is registered by its import path
+``examples.plug_in_proposer:gap_mpcc``, which this process and the worker processes resolve by
+importing ``examples`` from there (``python examples/plug_in_proposer.py`` puts ``examples/``, not
+the root, on the path, and the import fails). In your own package the path is your module's.
 
 A proposer is any object with ``propose(theta, k) -> list`` of candidates, best first, that the
 solver accepts as initial guesses: for the MPCC an (N+1, 3) placement, a full solution vector x,
 or a guess name; for the pinned QP a binary vector. ``SolverPolicy`` tries them in order, stops at
 the first one ``verify`` accepts and counts the trials; ``bookplace.register_policy`` gives the
 policy a name, so ``make_policy("mpcc_gaps")`` and ``evaluate.py --methods mpcc_gaps`` build it.
-The factory is registered by its import path, which worker processes (``--jobs 2``) can resolve.
 
 This proposer needs no training. It rebuilds the instance from Θ, leaves the stored books where
 they are, and stands the in-hand book upright in the middle of each free stretch of floor, widest
