@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from benchmarks.verify_speed import FAMILIES, agree, legacy_verify, placement_mix, reference_verify
+from bookplace.evaluation.placements import PLACEMENT_FAMILIES, placement_mix
 from bookshelf_env import Book, Instance, Shelf, Tolerances, verify
 from bookshelf_env.geometry import floor_gap, outside_distance, penetration_depth, vertices
 from bookshelf_env.physics import RestStop, ShelfWorld, stability_report
 from bookshelf_env.verify import _geometry_violations, _pair_depths, _pairs
+from tests.reference_verify import agree, legacy_verify, reference_verify
 
 GEOMETRY = {"overlap", "outside_shelf", "not_on_floor", "upside_down"}
 FRAMES = 60  # the full 1 s settle at 60 Hz
@@ -17,7 +18,7 @@ MOTION_PX, TURN_RAD = 0.03, 3e-3  # how far an early stop's final motion may be 
 @pytest.fixture(scope="module")
 def mix():
     """40 seeded instances, each with every family of placements (before, constructive, perturbed)."""
-    return placement_mix(40 * len(FAMILIES), seed=0)
+    return placement_mix(40 * len(PLACEMENT_FAMILIES), seed=0)
 
 
 def _pairs_of(verdict):
