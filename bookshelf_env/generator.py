@@ -10,7 +10,7 @@ run with a counter, which makes a draw depend on the draws before it. Here the c
 probability for all-straight draws, ``straight_accept_probability``, set from the measured natural
 share q of all-straight draws so that their expected share of accepted instances is the paper's
 cap c = 10 %: p = c (1 - q) / (q (1 - c)). Measured with p = 1 on 3000 instances (N = 3,
-``python benchmarks/foundation.py --n 3000 --straight-accept-probability 1``): q = 11.3 %, so
+``python benchmarks/run.py generator --n 3000 --straight-accept-probability 1``): q = 11.3 %, so
 p = 0.87. For other N, measure q the same way; where q <= c the cap does not bind (p = 1).
 """
 

@@ -18,7 +18,7 @@ and a lowest vertex may sit 1e-3 px above δ (the MPCC puts optimal points at δ
 
 Two shortcuts, with vectorised geometry and a tight step loop, make ``verify`` two to three times
 faster without changing any ``success`` (measured against the full run by
-``benchmarks/verify_speed.py``, tested in ``tests/test_fast_verify.py``):
+``python benchmarks/run.py verify``, tested in ``tests/test_fast_verify.py``):
 
 - When the exact geometry already fails, the stability test is skipped (``physics="if_feasible"``,
   the default): such a placement fails whatever physics does. Its verdict then has ``stable=False``,

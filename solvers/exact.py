@@ -82,11 +82,11 @@ class ExactResolveSettings:
     # "face" always the leaning book's face normal (verified-route.md), "none" as ``normals``
     lean_normals: str = "contact"
     # PIQP iteration cap; None: PIQP's own (250). With the KKT solver below found solves took ≤ 22
-    # iterations and a cap of 30 changed no count (benchmarks/exact_resolve.py --max-iter none,30)
+    # iterations and a cap of 30 changed no count (benchmarks/run.py exact --max-iter none 30)
     max_iter: int | None = None
     # PIQP's KKT solver (a piqp.KKTSolver name). Measured on 127 feasible re-solves (Clarabel as the
     # judge), PIQP's default "sparse_ldlt" stalled at its iteration limit on 14 of them, the condensed
-    # "sparse_ldlt_cond" solved all in ≤ 15 iterations and faster (benchmarks/exact_resolve.py --kkt)
+    # "sparse_ldlt_cond" solved all in ≤ 15 iterations and faster (benchmarks/run.py exact --kkt)
     kkt_solver: str = "sparse_ldlt_cond"
     feas_tol: float = 1e-4  # px, largest residual of the QP's rows and bounds to call it found
     # px: the shelf box (B) and the position bounds are widened by this. An IPOPT solution (the MPCC)

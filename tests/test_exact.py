@@ -201,21 +201,3 @@ def test_far_off_guess_is_structurally_valid_and_returns_data(solved):
     r = ExactResolver().solve(inst, x)
     assert isinstance(r.found, bool) and r.status
     assert all(np.all(np.isfinite(a)) for a in r.extras["normals"])
-
-
-def test_the_benchmark_runs_at_a_tiny_budget_and_writes_its_summary(tmp_path):
-    import importlib.util
-    import json
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "exact_resolve.py"
-    spec = importlib.util.spec_from_file_location("exact_resolve_benchmark", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    summary = bench.main(["--n", "3", "--max-iter", "none,30", "--out", str(tmp_path)])
-    saved = json.loads((tmp_path / "summary.json").read_text())
-    assert saved == json.loads(json.dumps(summary))
-    assert len(saved["runs"]) == 2 * 3  # two caps, three sources
-    runs = saved["runs"].values()
-    assert all(r["verified"] <= r["found"] <= r["candidates"] for r in runs)
-    assert "| own_mpcc |" in (tmp_path / "summary.md").read_text()

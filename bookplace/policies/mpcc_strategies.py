@@ -13,7 +13,7 @@ from bookplace.policies.composites import Cascade
 from bookplace.policies.solver_policy import SolverPolicy
 
 # the iteration caps of the *_capped strategies, chosen from measured distributions (60 test
-# instances, benchmarks/mpcc_strategies.py): IPOPT solves that verified took at most 79 iterations
+# instances, benchmarks/run.py mpcc_strategies): IPOPT solves that verified took at most 79 iterations
 # from the manual guess, 70 from the constructive one, 117 from a neighbour's primal-dual start;
 # Uno's verified solves p90 28, at most 140; failed IPOPT solves averaged ~200 (up to 1000). On 400
 # instances verified IPOPT solves reach 101 (manual), 114 (constructive), 335 (neighbour, p99 211):
@@ -30,7 +30,7 @@ MPCC_STRATEGIES: dict[str, str] = {
     "uno_rounds_then_ipopt_capped": f"uno_rounds_then_ipopt, both capped at {ITERATION_CAP} iterations",
 }
 PAPER_STRATEGY = "ipopt"  # the paper's rows (mpcc_zero, mpcc_manual, knn_mpcc) keep IPOPT
-# our methods' defaults, measured side by side in benchmarks/mpcc_strategies.py (BENCHMARKS.md):
+# our methods' defaults, measured side by side in benchmarks/run.py mpcc_strategies (BENCHMARKS.md):
 FAST_STRATEGY = "uno_then_ipopt_capped"  # one candidate (mpcc_constructive)
 FAST_STRATEGY_TOP_K = "uno_rounds_then_ipopt_capped"  # a learner's top k (knn_mpcc_fast)
 # bc_mpcc keeps "ipopt": from behaviour cloning's regressed x Uno is slower, not faster (60 test

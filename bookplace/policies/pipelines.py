@@ -174,7 +174,7 @@ def _exact(max_iter: int | None = 30) -> Any:
     from solvers.exact import ExactResolver, ExactResolveSettings
 
     # a cap of 30 PIQP iterations: feasible re-solves converge in <= 22, so the cap only bounds the
-    # time an infeasible candidate costs (benchmarks/exact_resolve.py)
+    # time an infeasible candidate costs (benchmarks/run.py exact)
     return ExactResolver(ExactResolveSettings(max_iter=max_iter))
 
 

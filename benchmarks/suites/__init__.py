@@ -1,0 +1,29 @@
+"""The suites of the benchmark harness, one module each; importing this package registers them all.
+
+World: verify, generator, env, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm, miqp,
+pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale, coco_levers, labels.
+Policies: route, model_timing, model_profiles.
+"""
+
+from suites import (  # noqa: F401
+    admm,
+    best_known,
+    coco_levers,
+    coco_scale,
+    coco_step,
+    env,
+    exact,
+    generator,
+    labels,
+    learner_speed,
+    miqp,
+    model_profiles,
+    model_timing,
+    mpcc,
+    mpcc_strategies,
+    pinned_qp,
+    route,
+    ties,
+    tolerances,
+    verify,
+)
