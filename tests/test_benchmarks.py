@@ -1,0 +1,137 @@
+"""The benchmark harness, run for real at a tiny budget as a user runs it (``python benchmarks/run.py``,
+in a subprocess: no test imports a benchmark). Speed figures are printed by the harness, never
+asserted here."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = ROOT / "benchmarks" / "run.py"
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run(
+        [sys.executable, str(RUN), *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
+    )
+
+
+def _records(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def test_the_harness_lists_its_suites():
+    out = _run("--list")
+    assert out.returncode == 0, out.stderr
+    names = {line.split()[0] for line in out.stdout.splitlines()}
+    assert {
+        "verify",
+        "generator",
+        "env",
+        "exact",
+        "pinned_qp",
+        "mpcc",
+        "route",
+        "labels",
+        "coco_step",
+    } <= names
+
+
+@pytest.fixture(scope="module")
+def verify_run(tmp_path_factory) -> tuple[Path, str]:
+    """One run of the verify suite on 5 placements: its results file and what it printed."""
+    path = tmp_path_factory.mktemp("results") / "verify.jsonl"
+    out = _run("verify", "--n", "5", "--warmup", "0", "--out", str(path))
+    assert out.returncode == 0, out.stderr
+    return path, out.stdout
+
+
+def test_a_suite_writes_one_run_header_and_rows_in_the_results_schema(verify_run):
+    path, printed = verify_run
+    assert "| way=new, clock=process CPU | median |" in printed  # the rows, printed as a table
+    header, *rows = _records(path)
+    assert header["kind"] == "run" and header["schema"] == 1 and header["suite"] == "verify"
+    assert header["provenance"] == "measured"
+    assert header["params"] == {"n": 5, "seed": 1_000_000, "warmup": 0, "legacy": False}
+    assert header["command"].startswith("python benchmarks/run.py verify --n 5")
+    machine = header["machine"]
+    assert machine["cores"] >= 1 and machine["cpu"] and machine["python"]
+    assert {"numpy", "pymunk", "casadi"} <= set(machine["packages"])
+    assert len(header["load"]["start"]) == 3 and len(header["load"]["end"]) == 3
+    assert header["git"]["commit"] and header["started"] <= header["finished"]
+    assert rows and all(r["kind"] == "row" and r["suite"] == "verify" for r in rows)
+    for r in rows:
+        assert set(r) == {"kind", "suite", "metric", "value", "unit", "params"}
+        assert r["value"] is None or isinstance(r["value"], int | float)
+        assert isinstance(r["unit"], str) and isinstance(r["params"], dict)
+    by = {(r["metric"], r["params"].get("way")) for r in rows}
+    assert {("median", "new"), ("median", "full"), ("p90", "new")} <= by
+    agree = next(r for r in rows if r["metric"] == "agree")
+    assert agree["params"]["of"] == 5 and 0 <= agree["params"]["k"] <= 5
+    assert [p.name for p in path.parent.iterdir()] == [
+        "verify.jsonl"
+    ]  # written atomically: no temporary left
+
+
+def test_the_report_rewrites_only_the_section_between_the_markers(verify_run, tmp_path):
+    results = verify_run[0].parent
+    page = tmp_path / "B.md"
+    before, after = "# Title\n\nkept above\n", "\nkept below\n"
+    page.write_text(before + "<!-- current:start -->\nold text\n<!-- current:end -->" + after)
+    assert _run("report", "--results", str(results), "--markdown", str(page), "--check").returncode == 1
+    out = _run("report", "--results", str(results), "--markdown", str(page))
+    assert out.returncode == 0, out.stderr
+    text = page.read_text()
+    assert text.startswith(before + "<!-- current:start -->\n") and text.endswith(
+        "<!-- current:end -->" + after
+    )
+    assert "old text" not in text
+    line = next(x for x in text.splitlines() if "verify, default" in x)
+    assert "ms CPU" in line and "[1]" in line
+    assert "not measured yet" in text  # figures without a result say so; nothing is made up
+    assert "1. measured: " in text and "python benchmarks/run.py verify --n 5" in text
+    assert _run("report", "--results", str(results), "--markdown", str(page), "--check").returncode == 0
+
+
+def test_benchmarks_md_is_generated_from_the_committed_results():
+    """The current numbers in BENCHMARKS.md are what ``run.py report`` makes of benchmarks/results/,
+    and every transcribed run names a section of the history that exists."""
+    out = _run("report", "--check")
+    assert out.returncode == 0, out.stdout + out.stderr
+    headings = {
+        line.lstrip("#").strip()
+        for line in (ROOT / "BENCHMARKS.md").read_text().splitlines()
+        if line.startswith("#")
+    }
+    for path in (ROOT / "benchmarks" / "results").glob("*.jsonl"):
+        for rec in _records(path):
+            if rec["kind"] == "run":
+                assert rec["provenance"] in ("measured", "transcribed"), path
+                assert rec["provenance"] == "measured" or rec["source_section"] in headings, rec[
+                    "source_section"
+                ]
+
+
+def test_the_exact_suite_runs_at_a_tiny_budget(tmp_path):
+    path = tmp_path / "exact.jsonl"
+    out = _run("exact", "--n", "3", "--max-iter", "none", "30", "--out", str(path))
+    assert out.returncode == 0, out.stderr
+    rows = [r for r in _records(path) if r["kind"] == "row" and "max_iter" in r["params"]]
+    runs = {(r["params"]["source"], r["params"]["max_iter"]) for r in rows}
+    assert len(runs) == 2 * 3  # two caps, three sources
+    for source, cap in runs:
+        mine = {
+            r["metric"]: r for r in rows if (r["params"]["source"], r["params"]["max_iter"]) == (source, cap)
+        }
+        n = mine["candidates"]["value"]
+        assert mine["verified"]["params"]["k"] <= mine["found"]["params"]["k"] <= n
+
+
+def test_bad_suite_options_are_usage_errors():
+    out = _run("verify", "--n", "0")
+    assert out.returncode == 2 and "n >= 1" in out.stderr
