@@ -73,8 +73,8 @@ FIGURES = (
     Figure(S, "pinned QP (PIQP, envelope): median trial, feasible / infeasible", ("pinned_qp",),
            ("median_feasible", "median_infeasible"), "{0:.2f} / {1:.2f} ms",
            {"backend": "piqp", "form": "envelope"}),
-    Figure(S, "exact re-solve from the MPCC's own solution: median / p90, verified", ("exact",),
-           ("median", "p90", "verified"), "{0:.2f} / {1:.2f} ms, {2:.1f} % verified",
+    Figure(S, "exact re-solve from the MPCC's own solutions: median / p90, verified", ("exact",),
+           ("median", "p90", "verified"), "{0:.2f} / {1:.2f} ms, {k} of {of} verified",
            {"source": "own_mpcc", "normals": "mix", "lean": "contact", "kkt": "sparse_ldlt_cond"}),
     Figure(L, "KNN query, brute force, continuous x (k = 3): median / p99", ("learner_speed",),
            ("median", "p99"), "{0:.3f} / {1:.3f} ms ({rows} rows)",
@@ -93,7 +93,7 @@ FIGURES = (
     Figure(L, "CoCo training, the paper's network, 30 000 rows", ("train",), ("train", "epochs"),
            "{0:.0f} s ({1:.0f} epochs)", {"learner": "coco", "rows": 30000}),
     Figure(L, "CoCo training step, paper's network (10 000 × 4832), fused Adam", ("coco_step",),
-           ("step_median", "update_median"), "{0:.0f} ms (update {1:.0f} ms; {threads} threads)",
+           ("step_median", "update_median"), "{0:.0f} ms (update {1:.0f} ms), torch threads: {threads}",
            {"kernel": "fused", "hidden": 10000, "classes": 4832}),
     Figure(L, "labels, one process, N = 3: mpcc", ("labels",), ("rows_per_s_per_core",),
            "{0:.2f} rows/s/core ({seeds} seeds)", {"label": "mpcc", "n_books": 3}),
@@ -118,7 +118,7 @@ METHODS = (
     Method("coco_miqp", 30000, "best"),
     Method("best_of_starts", 0, "best"),
 )
-TIMED = {"route": "every query, interleaved", "evaluate": "verified queries (evaluate.py summary)"}
+TIMED = {"route": "every query", "evaluate": "verified queries"}
 
 
 def _matches(params: Mapping[str, Any], where: Mapping[str, Any]) -> bool:
@@ -132,9 +132,11 @@ def _find(run: Run, metric: str, where: Mapping[str, Any]) -> dict | None:
     return None
 
 
-def _latest(runs: list[Run], suites: tuple[str, ...], metrics: tuple[str, ...], where, run_where):
-    """The latest run of ``suites`` holding every metric (with ``where``), and those rows."""
-    best: tuple[Run, list[dict]] | None = None
+def _hits(
+    runs: list[Run], suites: tuple[str, ...], metrics: tuple, where, run_where
+) -> list[tuple[Run, list[dict]]]:
+    """Every run of ``suites`` holding all ``metrics`` (with ``where``), and those rows; oldest first."""
+    out = []
     for run in runs:
         if run.header["suite"] not in suites or not _matches(run.header.get("params", {}), run_where):
             continue
@@ -142,9 +144,9 @@ def _latest(runs: list[Run], suites: tuple[str, ...], metrics: tuple[str, ...], 
             _find(run, m, where) if isinstance(m, str) else _find(run, m[0], {**where, **m[1]})
             for m in metrics
         ]
-        if all(found) and (best is None or run.header["started"] > best[0].header["started"]):
-            best = (run, found)  # type: ignore[assignment]
-    return best
+        if all(found):
+            out.append((run, found))
+    return sorted(out, key=lambda hit: hit[0].header["started"])
 
 
 def slug(title: str) -> str:
@@ -164,9 +166,10 @@ def _provenance(run: Run, root: Path) -> str:
         link = f"[“{section}”](#{slug(section)})" if section else "the history"
         m, ld = h["machine"], h["load"]
         commit = (h.get("git") or {}).get("commit")
+        note = f" ({h['note']})" if h.get("note") else ""
         return (
             f"transcribed from {link}: {h['started']}, {m.get('description', '?')}, load "
-            f"{ld.get('note', '?')}{f', commit {commit}' if commit else ''}; `{h['command']}`"
+            f"{ld.get('note', '?')}{f', commit {commit}' if commit else ''}; `{h['command']}`{note}"
         )
     return f"measured: {describe(h)}; `{h['command']}` ({where})"
 
@@ -180,46 +183,50 @@ def render(runs: list[Run], root: Path = ROOT) -> str:
             used.append(run)
         return f"[{used.index(run) + 1}]"
 
-    lines = ["| | figure | value | source |", "|---|---|---|---|"]
+    def figure(f: Figure, hit: tuple[Run, list[dict]]) -> str:
+        run, rows = hit
+        params = {k: v for r in rows for k, v in r["params"].items()}
+        return f"{f.fmt.format(*(r['value'] for r in rows), **params)} {key(run)}"
+
+    lines = ["| | figure | value, source | the run before |", "|---|---|---|---|"]
     group = None
     for f in FIGURES:
-        hit = _latest(runs, f.suites, f.metrics, f.where, f.run_where)
-        shown = group != f.group
+        hits = _hits(runs, f.suites, f.metrics, f.where, f.run_where)
+        now = figure(f, hits[-1]) if hits else "not measured yet"
+        before = figure(f, hits[-2]) if len(hits) > 1 else ""
+        lines.append(f"| {f.group if f.group != group else ''} | {f.what} | {now} | {before} |")
         group = f.group
-        if hit is None:
-            value, src = "not measured yet", ""
-        else:
-            run, rows = hit
-            params = {k: v for r in rows for k, v in r["params"].items()}
-            value, src = f.fmt.format(*(r["value"] for r in rows), **params), key(run)
-        lines.append(f"| {f.group if shown else ''} | {f.what} | {value} | {src} |")
     lines += [
         "",
         "Methods, N = 3, the 400 test instances (seeds 1 000 000 …), `BookPlace-v0`'s verifier; data =",
         "solved training rows; labels: `mpcc` the manual-guess MPCC's (the paper's), `best` the cheapest",
-        "verified of three starts:",
+        "verified of three starts; times per query over every query (the `route` suite, the methods",
+        "interleaved) or over the verified ones (an `evaluate.py` summary):",
         "",
-        "| method | data | labels | verified | median / p99 ms | timed over | source |",
+        "| method | data | labels | verified | median / p99 ms | timed over, source | the run before |",
         "|---|---|---|---|---|---|---|",
     ]
+
+    def method(hit: tuple[Run, list[dict]]) -> tuple[str, str]:
+        run, (ver, med, p99) = hit
+        timed = TIMED[run.header["suite"]]
+        return f"{ver['value']:.2f} % | {med['value']:.1f} / {p99['value']:.1f} | {timed} {key(run)}", (
+            f"{ver['value']:.2f} %, {med['value']:.1f} / {p99['value']:.1f} ms, {timed} {key(run)}"
+        )
+
     metrics = ("verified", "median", "p99")
     for m in METHODS:
-        found = [
-            _latest(runs, ("evaluate",), metrics, {"method": m.method, "data": m.data, "label": m.label}, {})
-        ]
+        hits = _hits(runs, ("evaluate",), metrics, {"method": m.method, "data": m.data, "label": m.label}, {})
         if m.label == "mpcc":  # the route suite fits its learners on mpcc labels
-            found.append(_latest(runs, ("route",), metrics, {"method": m.method, "data": m.data}, {}))
-        hits = [h for h in found if h is not None]
-        if not hits:
-            lines.append(f"| {m.method} | {m.data} | {m.label if m.data else '–'} | not measured yet | | | |")
-            continue
-        run, (ver, med, p99) = max(hits, key=lambda h: h[0].header["started"])
+            hits += _hits(runs, ("route",), metrics, {"method": m.method, "data": m.data}, {})
+        hits.sort(key=lambda hit: hit[0].header["started"])
         label = m.label if m.data else "–"
-        times = f"{med['value']:.1f} / {p99['value']:.1f}"
-        lines.append(
-            f"| {m.method} | {m.data} | {label} | {ver['value']:.2f} % | {times} "
-            f"| {TIMED[run.header['suite']]} | {key(run)} |"
-        )
+        if not hits:
+            lines.append(f"| {m.method} | {m.data} | {label} | not measured yet | | | |")
+            continue
+        now = method(hits[-1])[0]
+        before = method(hits[-2])[1] if len(hits) > 1 else ""
+        lines.append(f"| {m.method} | {m.data} | {label} | {now} | {before} |")
     lines += ["", "Sources:", ""]
     lines += [f"{i}. {_provenance(run, root)}" for i, run in enumerate(used, start=1)]
     return "\n".join(lines)
