@@ -1,6 +1,7 @@
 """Levers of coco_miqp_exact, measured offline: every candidate of every source re-solved and verified.
 
-    nice -n 10 python benchmarks/coco_levers.py --sizes 100 1000 5000 --n-test 100 --out runs/coco_levers
+    nice -n 10 python benchmarks/run.py coco_levers --sizes 100 1000 5000 --n-test 100 \\
+        --cache runs/coco_levers
 
 For each training size and each test instance (seeds TEST_SEED_OFFSET + i), every candidate of
 every source (top ``k``) is solved once: a binary vector through the pinned QP (modes, θ, a
@@ -21,66 +22,77 @@ objective first, then the rest in order; the first that verifies wins, as
 candidate (where the MPCC step from the constructive placement answers, and where it fails the
 constructive safety net), the mean verify cost over all instances with the safety stages' cost
 where no candidate verified, candidates solved, and an estimate of the time (the sum of the
-measured solves and verifies: on a loaded machine only the ratios mean anything).
+measured solves and verifies: on a loaded machine only the ratios mean anything). Candidates'
+outcomes and fitted networks are cached under ``--cache``, so a rerun adds only what is missing.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from harness import Row, suite
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bookplace.policies.composites import Chained, FromConstructive
+from bookplace.policies.pipelines import _exact, _mpcc
+from bookshelf_env import TEST_SEED_OFFSET, sample_instance, verify
+from learners.dataset import load
+from learners.knn import KNNConfig, KNNProposer
+from solvers.constructive import constructive_placement
+from solvers.pinned_qp import PinnedQP, PinnedQPSettings
 
-from bookplace.commands.flags import add_dataclass_arguments, dataclass_values  # noqa: E402
-from bookshelf_env import TEST_SEED_OFFSET, sample_instance, verify  # noqa: E402
+SOURCES = (
+    "coco:modes_theta_a",
+    "coco:all",
+    "coco:modes",
+    "coco:modes:near1",
+    "coco:modes:near3",
+    "cocox:modes:near3",
+    "coco:modes_theta_a:near3",
+    "knn_bits",
+    "knn_x",
+)
 
 
 @dataclass(frozen=True)
 class Args:
-    """Arguments of benchmarks/coco_levers.py."""
-
     sizes: tuple[int, ...] = field(default=(100, 1000, 5000), metadata={"help": "training sizes"})
     n_test: int = field(default=100, metadata={"help": "test instances (seeds TEST_SEED_OFFSET + i)"})
     k: int = field(default=20, metadata={"help": "candidates per source"})
-    data: Path = field(default=Path("/work/main/runs/data/n3_mpcc"), metadata={"help": "MPCC-labelled data"})
-    out: Path = field(default=Path("runs/coco_levers"), metadata={"help": "learner cache and results"})
+    data: Path = field(default=Path("runs/data/n3_mpcc"), metadata={"help": "MPCC-labelled data"})
+    cache: Path = field(default=Path("runs/coco_levers"), metadata={"help": "fitted networks and outcomes"})
     sources: tuple[str, ...] = field(
-        default=(
-            "coco:modes_theta_a",
-            "coco:all",
-            "coco:modes",
-            "coco:modes:near1",
-            "coco:modes:near3",
-            "cocox:modes:near3",
-            "coco:modes_theta_a:near3",
-            "knn_bits",
-            "knn_x",
-        ),
-        metadata={"help": "candidate sources (see the module docstring)"},
+        default=SOURCES, metadata={"help": "candidate sources (see the docstring)"}
     )
     hidden: int = field(default=1000, metadata={"help": "CoCo hidden units"})
 
+    def __post_init__(self) -> None:
+        if self.n_test < 1 or self.k < 1 or min(self.sizes, default=0) < 1:
+            raise ValueError(
+                f"coco_levers needs n_test, k and sizes >= 1, got {self.n_test}, {self.k}, {self.sizes}"
+            )
+        for s in self.sources:
+            head = s.split(":")[0]
+            if head not in ("coco", "cocox", "cocobx", "knn_bits", "knn_x") or (
+                head.startswith("coco") and len(s.split(":")) < 2
+            ):
+                raise ValueError(f"coco_levers: unknown source {s!r} (see the docstring)")
 
-def _coco(strategy: str, size: int, train: Any, out: Path, hidden: int) -> Any:
+
+def _coco(strategy: str, size: int, train: Any, cache: Path, hidden: int) -> tuple[Any, float | None]:
+    """The CoCo network of ``strategy`` on ``size`` rows, loaded from the cache or fitted (seconds)."""
     from learners.coco import CoCoConfig, CoCoProposer
 
-    path = out / "learners" / f"coco_{strategy}_h{hidden}_{size}"
+    path = cache / "learners" / f"coco_{strategy}_h{hidden}_{size}"
     if (path / "meta.json").exists():
-        return CoCoProposer.load(path)
+        return CoCoProposer.load(path), None
     t0 = time.perf_counter()
     learner = CoCoProposer(CoCoConfig(hidden=hidden, strategy=strategy)).fit_to(path, train)
-    print(
-        f"  fitted CoCo {strategy} on {size}: {learner.n_strategies} classes, "
-        f"{time.perf_counter() - t0:.0f} s, {len(learner.history_)} epochs",
-        flush=True,
-    )
-    return learner
+    return learner, time.perf_counter() - t0
 
 
 class Members:
@@ -113,108 +125,6 @@ class Members:
             if len(out) == m:
                 break
         return out
-
-
-def main(argv: list[str] | None = None) -> None:
-    import argparse
-
-    from bookplace.policies.composites import Chained, FromConstructive
-    from bookplace.policies.pipelines import _exact, _mpcc
-    from learners.dataset import load
-    from learners.knn import KNNConfig, KNNProposer
-    from solvers.constructive import constructive_placement
-    from solvers.pinned_qp import PinnedQP, PinnedQPSettings
-
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    add_dataclass_arguments(parser, Args)
-    args = Args(**dataclass_values(parser.parse_args(argv), Args))
-    args.out.mkdir(parents=True, exist_ok=True)
-    instances = [sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i)) for i in range(args.n_test)]
-    bits_solver = Chained(PinnedQP(PinnedQPSettings(pinned=("modes", "theta", "a"))), _exact())
-    x_solver = _exact()
-    mpcc_step = FromConstructive(_mpcc())
-    base_path = args.out / f"base_{args.n_test}.json"
-    if base_path.exists():
-        base = json.loads(base_path.read_text())
-    else:  # the safety stages' costs per instance: MPCC from the constructive placement, constructive
-        base = []
-        for inst in instances:
-            c = verify(inst, constructive_placement(inst))
-            r = mpcc_step.solve(inst)
-            m = verify(inst, r.placement) if r.placement is not None else None
-            base.append({"constructive": c.cost, "mpcc": m.cost if m is not None and m.success else None})
-        base_path.write_text(json.dumps(base))
-    dataset = load(args.data, allow_partial=True)
-    for size in args.sizes:
-        res_path = args.out / f"cands_{size}_{args.n_test}_{args.k}.json"
-        results: dict[str, list[list[dict]]] = json.loads(res_path.read_text()) if res_path.exists() else {}
-        train = dataset.solved(size)
-        cocos: dict[str, Any] = {}
-        members: dict[str, Members] = {}
-        knn_b = KNNProposer(KNNConfig(target="binaries")).fit(train)
-        knn_x = KNNProposer(KNNConfig(target="x")).fit(train)
-        memo: list[dict[tuple[str, bytes], dict]] = [{} for _ in instances]
-
-        def evaluate(i: int, kind: str, vec: np.ndarray, memo: list = memo) -> dict:
-            key = (kind, np.asarray(vec).tobytes())
-            if key not in memo[i]:
-                inst = instances[i]
-                t0 = time.perf_counter()
-                r = (bits_solver if kind == "bits" else x_solver).solve(inst, vec)
-                t1 = time.perf_counter()
-                v = verify(inst, r.placement) if r.placement is not None else None
-                t2 = time.perf_counter()
-                memo[i][key] = {
-                    "found": bool(r.found),
-                    "objective": None if r.objective is None else float(r.objective),
-                    "ok": bool(v is not None and v.success),
-                    "cost": None if v is None else float(v.cost),
-                    "solve_ms": (t1 - t0) * 1e3,
-                    "verify_ms": (t2 - t1) * 1e3 if v is not None else 0.0,
-                }
-            return memo[i][key]
-
-        for source in args.sources:
-            if source in results:
-                continue
-            parts = source.split(":")
-            t0 = time.perf_counter()
-            rows = []
-            for i, inst in enumerate(instances):
-                if parts[0] == "knn_bits":
-                    cands = [("bits", v) for v in knn_b.propose(inst.theta, args.k)]
-                elif parts[0] == "knn_x":
-                    cands = [("x", v) for v in knn_x.propose(inst.theta, args.k)]
-                else:
-                    strategy = parts[1]
-                    hidden = int(parts[3].removeprefix("h")) if len(parts) > 3 else args.hidden
-                    name = f"{strategy}_h{hidden}"
-                    if name not in cocos:
-                        cocos[name] = _coco(strategy, size, train, args.out, hidden)
-                        members[name] = Members(cocos[name], train)
-                    coco = cocos[name]
-                    if len(parts) == 2:
-                        cands = [("bits", v) for v in coco.propose(inst.theta, args.k)]
-                    else:
-                        m = int(parts[2].removeprefix("near"))
-                        order = np.argsort(-coco.scores(inst.theta), kind="stable")
-                        picked: list[int] = []
-                        for cls in order:
-                            picked += members[name].nearest(inst.theta, int(cls), m, coco.mean_, coco.std_)
-                            if len(picked) >= args.k:
-                                break
-                        mem = members[name]
-                        kinds = {"coco": ("bits",), "cocox": ("x",), "cocobx": ("bits", "x")}[parts[0]]
-                        cands = [
-                            (kind, mem.x[r] if kind == "x" else mem.bits[r]) for r in picked for kind in kinds
-                        ][: args.k]
-                rows.append([evaluate(i, kind, vec) for kind, vec in cands])
-            results[source] = rows
-            print(f"  {size} {source}: {time.perf_counter() - t0:.0f} s", flush=True)
-            res_path.write_text(json.dumps(results))
-        report(size, results, base, args.k)
 
 
 def _rank_key(c: dict) -> tuple[bool, float]:
@@ -256,23 +166,117 @@ def rules(results: dict[str, list[list[dict]]], k: int) -> dict[str, list[tuple[
     return out
 
 
-def report(size: int, results: dict[str, list[list[dict]]], base: list[dict], k: int) -> None:
-    print(f"\n### {size} training instances\n")
-    print(
-        "| rule | none verified (MPCC step answers) | mean cost px² over all | solved / query "
-        "| est. ms median / p99 | any of top k verifies |"
-    )
-    print("|---|---|---|---|---|---|")
-    for name, rows in rules(results, k).items():
-        outs = [outcome(head, rest, b) for (head, rest), b in zip(rows, base, strict=False)]
+@suite("coco_levers", Args)
+def run(args: Args) -> list[Row]:
+    """Per training size and rule: instances with no verified candidate, mean cost, solves, est. time."""
+    args.cache.mkdir(parents=True, exist_ok=True)
+    instances = [sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i)) for i in range(args.n_test)]
+    bits_solver = Chained(PinnedQP(PinnedQPSettings(pinned=("modes", "theta", "a"))), _exact())
+    x_solver = _exact()
+    mpcc_step = FromConstructive(_mpcc())
+    base_path = args.cache / f"base_{args.n_test}.json"
+    if base_path.exists():
+        base = json.loads(base_path.read_text())
+    else:  # the safety stages' costs per instance: MPCC from the constructive placement, constructive
+        base = []
+        for inst in instances:
+            c = verify(inst, constructive_placement(inst))
+            r = mpcc_step.solve(inst)
+            m = verify(inst, r.placement) if r.placement is not None else None
+            base.append({"constructive": c.cost, "mpcc": m.cost if m is not None and m.success else None})
+        base_path.write_text(json.dumps(base))
+    dataset = load(args.data, allow_partial=True)
+    rows: list[Row] = []
+    for size in args.sizes:
+        res_path = args.cache / f"cands_{size}_{args.n_test}_{args.k}.json"
+        results: dict[str, list[list[dict]]] = json.loads(res_path.read_text()) if res_path.exists() else {}
+        train = dataset.solved(size)
+        cocos: dict[str, Any] = {}
+        members: dict[str, Members] = {}
+        knn_b = KNNProposer(KNNConfig(target="binaries")).fit(train)
+        knn_x = KNNProposer(KNNConfig(target="x")).fit(train)
+        memo: list[dict[tuple[str, bytes], dict]] = [{} for _ in instances]
+
+        def evaluate(i: int, kind: str, vec: np.ndarray, memo: list = memo) -> dict:
+            key = (kind, np.asarray(vec).tobytes())
+            if key not in memo[i]:
+                inst = instances[i]
+                t0 = time.perf_counter()
+                r = (bits_solver if kind == "bits" else x_solver).solve(inst, vec)
+                t1 = time.perf_counter()
+                v = verify(inst, r.placement) if r.placement is not None else None
+                t2 = time.perf_counter()
+                memo[i][key] = {
+                    "found": bool(r.found),
+                    "objective": None if r.objective is None else float(r.objective),
+                    "ok": bool(v is not None and v.success),
+                    "cost": None if v is None else float(v.cost),
+                    "solve_ms": (t1 - t0) * 1e3,
+                    "verify_ms": (t2 - t1) * 1e3 if v is not None else 0.0,
+                }
+            return memo[i][key]
+
+        for source in args.sources:
+            if source in results:
+                continue
+            parts = source.split(":")
+            out = []
+            for i, inst in enumerate(instances):
+                if parts[0] == "knn_bits":
+                    cands = [("bits", v) for v in knn_b.propose(inst.theta, args.k)]
+                elif parts[0] == "knn_x":
+                    cands = [("x", v) for v in knn_x.propose(inst.theta, args.k)]
+                else:
+                    strategy = parts[1]
+                    hidden = int(parts[3].removeprefix("h")) if len(parts) > 3 else args.hidden
+                    name = f"{strategy}_h{hidden}"
+                    if name not in cocos:
+                        cocos[name], seconds = _coco(strategy, size, train, args.cache, hidden)
+                        members[name] = Members(cocos[name], train)
+                        p = {"rows": size, "network": name, "classes": cocos[name].n_strategies}
+                        if seconds is not None:
+                            rows.append(Row("fit_time", seconds, "s", p))
+                    coco = cocos[name]
+                    if len(parts) == 2:
+                        cands = [("bits", v) for v in coco.propose(inst.theta, args.k)]
+                    else:
+                        m = int(parts[2].removeprefix("near"))
+                        order = np.argsort(-coco.scores(inst.theta), kind="stable")
+                        picked: list[int] = []
+                        for cls in order:
+                            picked += members[name].nearest(inst.theta, int(cls), m, coco.mean_, coco.std_)
+                            if len(picked) >= args.k:
+                                break
+                        mem = members[name]
+                        kinds = {"coco": ("bits",), "cocox": ("x",), "cocobx": ("bits", "x")}[parts[0]]
+                        cands = [
+                            (kind, mem.x[r] if kind == "x" else mem.bits[r]) for r in picked for kind in kinds
+                        ][: args.k]
+                out.append([evaluate(i, kind, vec) for kind, vec in cands])
+            results[source] = out
+            res_path.write_text(json.dumps(results))
+        rows += report(size, results, base, args.k)
+    return rows
+
+
+def report(size: int, results: dict[str, list[list[dict]]], base: list[dict], k: int) -> list[Row]:
+    """The rows of every rule at one training size."""
+    rows = []
+    for name, pairs in rules(results, k).items():
+        outs = [outcome(head, rest, b) for (head, rest), b in zip(pairs, base, strict=False)]
         cost, none, solved, ms = (np.array(v, dtype=float) for v in zip(*outs, strict=True))
-        anyk = np.mean([any(c["ok"] for c in head + rest) for head, rest in rows])
-        print(
-            f"| {name} | {none.mean():.2%} | {cost.mean():.0f} | {solved.mean():.1f} "
-            f"| {np.median(ms):.1f} / {np.percentile(ms, 99):.1f} | {anyk:.1%} |"
-        )
-    print(flush=True)
-
-
-if __name__ == "__main__":
-    main()
+        p = {"rows": size, "rule": name, "k": k}
+        rows += [
+            Row("none_verified", 100 * float(none.mean()), "%", p),
+            Row("cost_mean", float(cost.mean()), "px²", p),
+            Row("solved_per_query", float(solved.mean()), "", p),
+            Row("est_median", float(np.median(ms)), "ms", p),
+            Row("est_p99", float(np.percentile(ms, 99)), "ms", p),
+            Row(
+                "any_of_top_k_verifies",
+                100 * float(np.mean([any(c["ok"] for c in h + r) for h, r in pairs])),
+                "%",
+                p,
+            ),
+        ]
+    return rows

@@ -2,7 +2,7 @@
 
     python evaluate.py --methods constructive mpcc_manual mpcc_constructive admm --n-test 400 \\
         --jobs 1 --pictures 0 --out runs/ties
-    python benchmarks/verifier_ties.py runs/ties/results.jsonl
+    python benchmarks/run.py ties --results runs/ties/results.jsonl
 
 Every record with a placement, and every instance's own before-scene, is judged by ``verify``
 (``BookPlace-v0``) and, from one set of simulations, by each candidate rule:
@@ -23,26 +23,40 @@ first second (> 0.1 px between 1 s and 3 s), or the rule itself rejects the scen
 world (10 substeps × 50 iterations, friction × 0.8 or × 1.2, or a 3 s horizon); else it is a
 *tie*. A pass → fail change is *real* if the v0 rule rejects the scene in a perturbed world at the
 nominal friction (10 substeps × 50 iterations, or a 3 s horizon), else *margin only*.
+
+Rows: passes per source and rule, the changed verdicts of each rule by class, one row per changed
+verdict (scene, rule, its physics), the ``limit-tilt`` margin sweep, and the verdicts that flip in
+a perturbed world for v0 and v1. ``--scenes-json`` keeps every judged scene.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from collections import Counter
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout before an installed copy
+from harness import Row, suite
 
 from bookshelf_env import Instance, PhysicsConfig, Tolerances, verify
 from bookshelf_env.geometry import vertices
 from bookshelf_env.physics import ShelfWorld
 from bookshelf_env.verify import _geometry_violations
+
+
+@dataclass(frozen=True)
+class Args:
+    results: tuple[Path, ...] = field(
+        default=(Path("runs/ties/results.jsonl"),), metadata={"help": "evaluate.py results.jsonl files"}
+    )
+    limit: int = field(default=0, metadata={"help": "judge only the first this many records (0: all)"})
+    scenes_json: Path | None = field(default=None, metadata={"help": "write every judged scene here"})
+
+    def __post_init__(self) -> None:
+        if self.limit < 0:
+            raise ValueError(f"ties needs limit >= 0, got {self.limit}")
+
 
 EPS_RAD = float(np.arcsin(0.05))  # the model's ε_θ = 0.05 on sin θ, as an angle
 FLAT_SIN = 0.05 + 1e-3  # flat: sin(tilt) within ε_θ and a solver tolerance (MPCC points reach 0.0502)
@@ -233,120 +247,113 @@ def classify(j: dict, rule: str) -> str | None:
     return "pass->fail real" if j.get("v0_engine_fail") else "pass->fail margin only"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("results", nargs="+", type=Path, help="evaluate.py results.jsonl file(s)")
-    parser.add_argument("--limit", type=int, default=0, help="judge only the first this many records")
-    parser.add_argument("--json", type=Path, default=None, help="write every judged scene here")
-    args = parser.parse_args()
-    records = [
-        json.loads(line) for path in args.results for line in path.read_text().splitlines() if line.strip()
-    ]
-    if args.limit:
-        records = records[: args.limit]
-    scenes: list[tuple[str, int, Instance, np.ndarray, bool | None]] = []
+def scenes(
+    paths: tuple[Path, ...], limit: int
+) -> tuple[list[tuple[str, int, Instance, np.ndarray, bool | None]], int]:
+    """Every record's placement and each instance's before-scene (once), and how many instances."""
+    records = [json.loads(line) for path in paths for line in path.read_text().splitlines() if line.strip()]
+    if limit:
+        records = records[:limit]
+    out: list[tuple[str, int, Instance, np.ndarray, bool | None]] = []
     seen: set[int] = set()
     for rec in records:
         inst = Instance.from_dict(rec["instance"])
         if rec["seed"] not in seen and inst.before_placement is not None:
             seen.add(rec["seed"])
-            scenes.append(("before-scene", rec["seed"], inst, np.asarray(inst.before_placement), None))
+            out.append(("before-scene", rec["seed"], inst, np.asarray(inst.before_placement), None))
         if rec.get("placement") is not None:
-            scenes.append(
+            out.append(
                 (rec["method"], rec["seed"], inst, np.asarray(rec["placement"]), rec["verified_success"])
             )
-    judged = []
-    mismatch = 0
-    for source, seed, inst, placement, recorded in tqdm(scenes, desc="judge"):
+    return out, len(seen)
+
+
+@suite("ties", Args)
+def run(args: Args) -> list[Row]:
+    """Each candidate rule's verdicts against v0's on stored placements, and whether the changes are real."""
+    for path in args.results:
+        if not path.exists():
+            raise SystemExit(f"ties: {path} does not exist (an evaluate.py results.jsonl is expected)")
+    judged_scenes, n_before = scenes(args.results, args.limit)
+    judged, mismatch = [], 0
+    for source, seed, inst, placement, recorded in judged_scenes:
         j = judge(inst, placement)
-        if recorded is not None and recorded != j["v0"]:
-            mismatch += 1
-        if "v0_full_run" in j and j["v0_full_run"] != j["v0"]:
-            mismatch += 1
+        mismatch += recorded is not None and recorded != j["v0"]
+        mismatch += "v0_full_run" in j and j["v0_full_run"] != j["v0"]
         j.update(source=source, seed=seed)
         judged.append(j)
-    print(
-        f"{len(judged)} scenes ({len(seen)} before-scenes); v0 recomputed differs from the record or "
-        f"from the full run in {mismatch}"
-    )
-    sources = sorted({j["source"] for j in judged}, key=lambda s: (s != "before-scene", s))
-    print("\n| source | scenes | v0 pass | " + " | ".join(RULES) + " |")
-    print("|---|---|---|" + "---|" * len(RULES))
-    for src in sources:
+    rows = [
+        Row("scenes", len(judged), "", {"before_scenes": n_before}),
+        Row("v0_mismatch", mismatch, "", {"what": "v0 recomputed against the record or the full run"}),
+    ]
+    for src in sorted({j["source"] for j in judged}, key=lambda s: (s != "before-scene", s)):
         group = [j for j in judged if j["source"] == src]
-        cells = [f"{sum(j[r] for j in group)}" for r in RULES]
-        print(f"| {src} | {len(group)} | {sum(j['v0'] for j in group)} | " + " | ".join(cells) + " |")
-    print("\n| rule | changed | fail→pass tie | fail→pass real | pass→fail real | pass→fail margin only |")
-    print("|---|---|---|---|---|---|")
+        rows.append(
+            Row("passes", sum(j["v0"] for j in group), "", {"source": src, "rule": "v0", "of": len(group)})
+        )
+        rows += [
+            Row("passes", sum(j[r] for j in group), "", {"source": src, "rule": r, "of": len(group)})
+            for r in RULES
+        ]
     for rule in RULES:
         c = Counter(classify(j, rule) for j in judged)
-        changed = sum(v for k, v in c.items() if k)
-        print(
-            f"| {rule} | {changed} | {c['fail->pass tie']} | {c['fail->pass real']} | "
-            f"{c['pass->fail real']} | {c['pass->fail margin only']} |"
-        )
-    print("\nChanged verdicts, one row per scene and rule:")
-    print(
-        "| rule | source | seed | change | max disp px | over tilt bound px | rot rad | still moving px | "
-        "rule fails in | v0 fails in | floor gap px |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+        rows.append(Row("changed", sum(v for k, v in c.items() if k), "", {"rule": rule}))
+        rows += [
+            Row("changed_by_class", c[k], "", {"rule": rule, "class": k})
+            for k in ("fail->pass tie", "fail->pass real", "pass->fail real", "pass->fail margin only")
+        ]
     for rule in RULES:
         for j in judged:
             c = classify(j, rule)
             if c is None:
                 continue
-            pf = ",".join(j.get("perturbed_fail", {}).get(rule, [])) or "-"
-            ef = ",".join(j.get("v0_engine_fail", [])) or "-"
-            g = {k: j.get(k, float("nan")) for k in ("max_disp", "excess_over_tilt_bound", "max_rot")}
-            moving, gap = j.get("still_moving_px", float("nan")), j.get("min_floor_gap", float("nan"))
-            print(
-                f"| {rule} | {j['source']} | {j['seed']} | {c} | {g['max_disp']:.2f} | "
-                f"{g['excess_over_tilt_bound']:+.2f} | {g['max_rot']:.3f} | {moving:.2f} | {pf} | {ef} | "
-                f"{gap:.5f} |"
-            )
-    print("\nThe limit-tilt margin: v0 rejections it turns into passes, and how many of those pass in every")
-    print("perturbed world and at 3 s too\n\n| margin px | v0 fail → pass | of which robust |\n|---|---|---|")
+            p = {
+                "rule": rule,
+                "source": j["source"],
+                "seed": j["seed"],
+                "change": c,
+                "rule_fails_in": ",".join(j.get("perturbed_fail", {}).get(rule, [])) or "-",
+                "v0_fails_in": ",".join(j.get("v0_engine_fail", [])) or "-",
+            }
+            rows += [
+                Row("scene_max_disp", j.get("max_disp"), "px", p),
+                Row("scene_over_tilt_bound", j.get("excess_over_tilt_bound"), "px", p),
+                Row("scene_max_rot", j.get("max_rot"), "rad", p),
+                Row("scene_still_moving", j.get("still_moving_px"), "px", p),
+                Row("scene_floor_gap", j.get("min_floor_gap"), "px", p),
+            ]
     for m in MARGIN_SWEEP:
         flips = [
             j["margin_sweep"][m]
             for j in judged
             if "margin_sweep" in j and not j["v0"] and j["margin_sweep"][m][0]
         ]
-        print(f"| {m:g} | {len(flips)} | {sum(r for _, r in flips)} |")
-    print("\nVerdicts that flip in a perturbed world (of the scenes whose geometry passes): the ties left")
-    print("\n| rule | scenes | fine steps or 3 s | friction × 1.2 | friction × 0.8 | any |")
-    print("|---|---|---|---|---|---|")
+        rows += [
+            Row("margin_fail_to_pass", len(flips), "", {"margin_px": m}),
+            Row("margin_fail_to_pass_robust", sum(r for _, r in flips), "", {"margin_px": m}),
+        ]
     for name, key, verdict_key, geometry_key in (
         ("v0", "floor+1e-3", "v0", "geometry"),
         ("v1 (its motion rule: limit-tilt)", "limit-tilt", "v1", "geometry_slack"),
     ):
-        counts = Counter()
+        counts: Counter[str] = Counter()
         for j in judged:
             if not j[geometry_key] or "perturbed_fail" not in j:
                 continue
             fails = set(j["perturbed_fail"][key])
             flips = fails if j[verdict_key] else set(PERTURBATIONS) - fails
             counts["scenes"] += 1
-            counts["engine"] += bool(flips & {"fine", "3 s"})
-            counts["x1.2"] += "friction x1.2" in flips
-            counts["x0.8"] += "friction x0.8" in flips
+            counts["fine steps or 3 s"] += bool(flips & {"fine", "3 s"})
+            counts["friction x1.2"] += "friction x1.2" in flips
+            counts["friction x0.8"] += "friction x0.8" in flips
             counts["any"] += bool(flips)
-        print(
-            f"| {name} | {counts['scenes']} | {counts['engine']} | {counts['x1.2']} | {counts['x0.8']} | "
-            f"{counts['any']} |"
-        )
+        rows += [
+            Row("flips_in_perturbed_world", v, "", {"rule": name, "world": k}) for k, v in counts.items()
+        ]
     gaps = sorted(
         j["min_floor_gap"] for j in judged if DELTA_PX - 1e-3 < j["min_floor_gap"] <= DELTA_PX + 0.01
     )
-    print(
-        f"\nhighest 'lowest vertex' of a scene within [δ - 1e-3, δ + 0.01] px: {[round(g, 6) for g in gaps]}"
-    )
-    if args.json:
-        args.json.write_text(json.dumps(judged, indent=1, default=float))
-
-
-if __name__ == "__main__":
-    main()
+    rows += [Row("floor_gap_near_delta", g, "px", {"rank": i}) for i, g in enumerate(gaps)]
+    if args.scenes_json:
+        args.scenes_json.write_text(json.dumps(judged, indent=1, default=float))
+    return rows

@@ -1,7 +1,7 @@
 """SCIP's exact MIBLP with a long limit, where it can move the best-known cost (issue 18).
 
-    python benchmarks/best_known.py --refs runs/full400 runs/physics/paper runs/curves_best \\
-        --n 30 --time-limit 120 --out runs/best_known
+    python benchmarks/run.py best_known --refs runs/full400 runs/physics/paper runs/curves_best \\
+        --n 30 --time-limit 120 --records runs/best_known
     python evaluate.py ... --reference runs/best_known ...    # its verified objectives count
 
 The best known objective of a test instance is the lowest verified objective over every method
@@ -17,23 +17,44 @@ are computed in a child process, as SCIP and casadi's IPOPT are not mixed in one
 
 It writes evaluate.py result records (method ``scip_exact_miblp``, success by ``verify``) with
 SCIP's primal, dual bound and gap beside them, one line per instance as it goes, so a rerun
-resumes; the table it prints says, per instance, how far the best known is from SCIP's certified
+resumes; its rows say, per instance, how far the best known is from SCIP's certified
 lower bound and whether SCIP found a better verified placement.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from harness import Row, suite
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout before an installed copy
+import bookplace.evaluation as evaluation
+from bookplace.evaluation import tables
+from bookshelf_env.verify import Tolerances
+from solvers.miqp import MIQPSettings, solve_exact_miblp
 
 METHOD = "scip_exact_miblp"
+
+
+@dataclass(frozen=True)
+class Args:
+    refs: tuple[Path, ...] = field(default=(), metadata={"help": "evaluate.py --out folders (required)"})
+    n: int = field(default=30, metadata={"help": "instances to run SCIP on"})
+    n_test: int = field(default=400, metadata={"help": "test instances the references cover"})
+    n_books: int = field(default=3, metadata={"help": "stored books N"})
+    time_limit: float = field(default=120.0, metadata={"help": "SCIP seconds per instance"})
+    moves: float = field(default=1.0, metadata={"help": "px²: a costlier best known moves a book"})
+    feastol: float = field(default=2e-5, metadata={"help": "SCIP's numerics/feastol (its default: 1e-6)"})
+    records: Path = field(default=Path("runs/best_known"), metadata={"help": "folder of results.jsonl"})
+
+    def __post_init__(self) -> None:
+        if not self.refs:
+            raise ValueError("best_known needs --refs: one or more evaluate.py --out folders")
+        if self.n < 1 or self.time_limit <= 0:
+            raise ValueError(f"best_known needs n >= 1 and time_limit > 0, got {self.n}, {self.time_limit}")
 
 
 def _starts(items: list[tuple[int, dict, list | None]]) -> dict[int, tuple[str, list[float]] | None]:
@@ -73,66 +94,48 @@ def select(tests: list[tuple[int, object]], best: dict, costs: dict, n: int, mov
     return [moving[i] for i in np.linspace(0, len(moving) - 1, n).round().astype(int)]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--refs", type=Path, nargs="+", required=True, help="evaluate.py --out folders")
-    ap.add_argument("--n", type=int, default=30, help="instances to run SCIP on")
-    ap.add_argument("--n-test", type=int, default=400)
-    ap.add_argument("--n-books", type=int, default=3)
-    ap.add_argument("--time-limit", type=float, default=120.0, help="SCIP seconds per instance")
-    ap.add_argument("--moves", type=float, default=1.0, help="px²: a costlier best known moves a book")
-    ap.add_argument("--feastol", type=float, default=2e-5, help="SCIP's numerics/feastol (its default: 1e-6)")
-    ap.add_argument("--out", type=Path, default=Path("runs/best_known"))
-    a = ap.parse_args()
-    if a.n < 1 or a.time_limit <= 0:
-        ap.error("--n must be >= 1 and --time-limit > 0")
-
-    import bookplace.evaluation as evaluate
-    from bookplace.evaluation import tables as report
-    from bookshelf_env.verify import Tolerances
-    from solvers.miqp import MIQPSettings, solve_exact_miblp
-
-    args = evaluate.EvalConfig(n_test=a.n_test, n_books=a.n_books)
-    tests = evaluate.test_set(args)
-    wanted = [{"n_books": a.n_books, "seed": s, "theta": inst.theta.tolist()} for s, inst in tests]
+@suite("best_known", Args)
+def run(args: Args) -> list[Row]:
+    """SCIP's exact MIBLP on the instances whose best known moves a book: bounds, gaps, improvements."""
+    config = evaluation.EvalConfig(n_test=args.n_test, n_books=args.n_books)
+    tests = evaluation.test_set(config)
+    wanted = [{"n_books": args.n_books, "seed": s, "theta": inst.theta.tolist()} for s, inst in tests]
     try:
-        refs = evaluate.reference_records(tuple(a.refs), wanted)  # judged by v0's verifier, as SCIP's are
-    except evaluate.InputError as e:
+        refs = evaluation.reference_records(
+            tuple(args.refs), wanted
+        )  # judged by v0's verifier, as SCIP's are
+    except evaluation.InputError as e:
         raise SystemExit(str(e)) from None
-    best = {seed: f for (_, seed), f in report.best_known(refs, n_books=a.n_books).items()}
+    best = {seed: f for (_, seed), f in tables.best_known(refs, n_books=args.n_books).items()}
     costs: dict[int, float] = {}
     placements: dict[int, list] = {}
     for r in refs:  # the cost and placement of the best-known record of each seed
         if r["verified_success"] and r.get("objective") is not None and r["objective"] <= best[r["seed"]]:
             costs[r["seed"]], placements[r["seed"]] = float(r["cost"]), r["placement"]
-    seeds = select(tests, best, costs, a.n, a.moves)
-    print(
-        f"{len(refs)} reference records; {sum(c > a.moves for c in costs.values())} of {len(best)} "
-        f"best knowns move a book; SCIP on {len(seeds)}"
-    )
-
-    a.out.mkdir(parents=True, exist_ok=True)
-    path = a.out / "results.jsonl"
-    done = {r["seed"]: r for r in evaluate.load_done(path).values()}
+    seeds = select(tests, best, costs, args.n, args.moves)
+    args.records.mkdir(parents=True, exist_ok=True)
+    path = args.records / "results.jsonl"
+    done = {r["seed"]: r for r in evaluation.load_done(path).values()}
     todo = [s for s in seeds if s not in done]
     by_seed = dict(tests)
+    starts: dict = {}
     if todo:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(1) as pool:
             starts = pool.apply(_starts, ([(s, by_seed[s].to_dict(), placements.get(s)) for s in todo],))
     tolerances = Tolerances.preset("v0")
     settings = MIQPSettings(
-        time_limit=a.time_limit, gap=1e-4, threads=1, scip_params={"numerics/feastol": a.feastol}
+        time_limit=args.time_limit, gap=1e-4, threads=1, scip_params={"numerics/feastol": args.feastol}
     )
-    for k, seed in enumerate(todo, 1):
+    for seed in todo:
         inst = by_seed[seed]
         kind, x0 = starts[seed] or (None, None)
         res = solve_exact_miblp(inst, settings, start=None if x0 is None else np.asarray(x0))
-        rec = evaluate.record(METHOD, 0, seed, inst, res, "SCIP", tolerances)
+        rec = evaluation.record(METHOD, 0, seed, inst, res, "SCIP", tolerances)
         rec.update(
             model="paper",
             env="BookPlace-v0",
-            identity=f"scip{a.time_limit:g}",
+            identity=f"scip{args.time_limit:g}",
             primal_bound=res.extras["primal_bound"],
             dual_bound=res.extras["dual_bound"],
             scip_gap=res.extras["gap"],
@@ -140,28 +143,25 @@ def main() -> None:
             start_accepted=res.extras.get("start_accepted"),
             best_known_before=best[seed],
         )
-        with path.open("a") as f:  # a torn last line is dropped on resume (evaluate.load_done)
+        with path.open("a") as f:  # a torn last line is dropped on resume (evaluation.load_done)
             f.write(json.dumps(rec) + "\n")
         done[seed] = rec
-        print(
-            f"[{k}/{len(todo)}] seed {seed}: {res.status}, primal {res.extras['primal_bound']:.1f}, "
-            f"dual {res.extras['dual_bound']:.1f}, verified {rec['verified_success']}",
-            flush=True,
-        )
-    print(table([done[s] for s in seeds if s in done]))
+    moving = sum(c > args.moves for c in costs.values())
+    head = [
+        Row("reference_records", len(refs), ""),
+        Row("best_known_moves_a_book", moving, "instances", {"of": len(best), "moves_px2": args.moves}),
+        Row("scip_instances", len(seeds), ""),
+    ]
+    return head + table([done[s] for s in seeds if s in done])
 
 
-def table(rows: list[dict]) -> str:
-    """Markdown: per instance, the best known before, SCIP's primal (and whether verify accepts it),
-    its dual bound, and the best known's gap to that bound, (f* − dual) / |dual|.
+def table(rows: list[dict]) -> list[Row]:
+    """Per instance: the best known before, SCIP's primal (and whether verify accepts it), its dual
+    bound, and the best known's gap to that bound, (f* − dual) / |dual|; then the summary.
 
     A negative gap is a verified placement cheaper than SCIP's certified lower bound on the exact
     model: verify's tolerances (overlap, penetration) admit placements the exact rows do not."""
-    lines = [
-        "| seed | best known (refs) | SCIP status | SCIP primal (verified) | dual bound "
-        "| best known − dual bound | improved by |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    out: list[Row] = []
     gaps, better, below = [], 0, 0
     for r in rows:
         f0, dual = r["best_known_before"], r["dual_bound"]
@@ -172,28 +172,33 @@ def table(rows: list[dict]) -> str:
         below += gap < -1e-4
         gain = f0 - new if new is not None and new < f0 - 1.0 else 0.0
         better += gain > 0
-        shown = (
-            f"{r['primal_bound']:.1f} ({'yes' if r['verified_success'] else 'no'})"
-            if r["solver_success"]
-            else "–"
-        )
-        lines.append(
-            f"| {r['seed']} | {f0:.1f} | {r['solver_status']} | {shown} | {dual:.1f} | "
-            f"{f - dual:+.1f} px² ({100 * gap:+.2f} %) | {gain:.1f} |"
-        )
+        p = {"seed": r["seed"], "status": r["solver_status"]}
+        out += [
+            Row("best_known", f0, "", p),
+            Row(
+                "scip_primal",
+                r["primal_bound"] if r["solver_success"] else None,
+                "",
+                {**p, "verified": bool(r["verified_success"])},
+            ),
+            Row("dual_bound", dual, "", p),
+            Row("best_known_minus_dual", f - dual, "px²", p),
+            Row("gap_to_dual", 100 * gap, "%", p),
+            Row("improved_by", gain, "px²", p),
+        ]
     if not rows:
-        return "no instances"
+        return out
     g = np.array(gaps, dtype=float)
-    closed = sum(r["scip_gap"] <= 1e-4 for r in rows)
-    lines += [
-        "",
-        f"{len(rows)} instances: SCIP closed its own gap (≤ 0.01 %) on {closed}; it improved the best known "
-        f"on {better} (by > 1 px², verified); the best known's gap to SCIP's lower bound: median "
-        f"{100 * np.nanmedian(g):+.2f} %, max {100 * np.nanmax(g):+.2f} %; below the bound (verify's "
-        f"tolerance) on {below}",
+    out += [
+        Row(
+            "scip_closed_gap",
+            sum(r["scip_gap"] <= 1e-4 for r in rows),
+            "instances",
+            {"of": len(rows), "gap": 1e-4},
+        ),
+        Row("scip_improved_best_known", better, "instances", {"of": len(rows), "by_more_than_px2": 1.0}),
+        Row("gap_to_dual_median", 100 * float(np.nanmedian(g)), "%"),
+        Row("gap_to_dual_max", 100 * float(np.nanmax(g)), "%"),
+        Row("below_dual_bound", below, "instances", {"why": "verify's tolerances"}),
     ]
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    main()
+    return out
