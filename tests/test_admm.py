@@ -69,13 +69,14 @@ def test_iteration_cap_ends_with_found_false():
 
 def test_the_finish_fixes_the_agreed_modes_where_the_physical_rows_stall_the_loop():
     """Seed 1_000_041 under the physical rows: the blocks agree on the modes, but the NLP block's
-    relaxed z keeps a lean contact 0.1 px open, so the loop stalls; the fixed-mode NLP solve closes it."""
+    relaxed z keeps a lean contact 0.1 px open, so the strict claim's loop stalls; the fixed-mode NLP
+    solve closes it (admm_finish: the strict claim, then the finish)."""
     inst = sample_instance(np.random.default_rng(1_000_041), GeneratorConfig(n_books=3))
     physical = ModelConfig.physical()
-    plain = ADMMSolver(ADMMSettings(finish=False), model_config=physical).solve(inst, "manual")
+    plain = ADMMSolver(ADMMSettings.strict(finish=False), model_config=physical).solve(inst, "manual")
     assert not plain.found and plain.status in ("stalled", "iteration cap")
     assert plain.extras["finish_status"] is None
-    default = ADMMSolver(model_config=physical)
+    default = ADMMSolver(ADMMSettings.strict(), model_config=physical)
     assert default.finishes and not ADMMSolver().finishes  # on with the physical rows only
     finished = default.solve(inst, "manual")
     assert finished.found and finished.status == "finished", finished.status

@@ -53,8 +53,8 @@ def test_bonmin_answers_again_after_a_call_was_cut_off(bonmin):
 
 
 def test_admm_stops_at_its_overall_time_limit(capfd):
-    solver = ADMMSolver(ADMMSettings(time_limit=0.5))
-    inst = _instance(0)  # 8 iterations (not converged) in 1.2 s
+    solver = ADMMSolver(ADMMSettings.strict(time_limit=0.5))
+    inst = _instance(0)  # the strict claim: 8 iterations (not converged) in 1.2 s
     solver.solve(inst, "manual")  # builds the blocks
     start = time.perf_counter()
     result = solver.solve(inst, "manual")

@@ -1,12 +1,13 @@
 """The suites of the benchmark harness, one module each; importing this package registers them all.
 
-World: verify, generator, env, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm, miqp,
+World: verify, generator, env, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm, admm_sweep, miqp,
 pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale, coco_levers, labels.
 Policies: route, model_timing, model_profiles.
 """
 
 from suites import (  # noqa: F401
     admm,
+    admm_sweep,
     best_known,
     coco_levers,
     coco_scale,

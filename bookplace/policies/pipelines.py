@@ -62,8 +62,9 @@ def mpcc_constructive(
 
 
 def admm(*, n_books: int, data: Any = None, learner: Any = None, finish: bool | None = None) -> SolverPolicy:
-    """ADMM of formulation.md §7 from the manual guess; ``finish``: ours, the fixed-mode NLP solve
-    when the loop stops unconverged (solvers/admm.py; None: with the physical rows only)."""
+    """ADMM of formulation.md §7 from the manual guess, converging by the paper's kind of rule (its
+    weights chosen on training seeds: solvers/admm.py); ``finish``: ours, the fixed-mode NLP solve
+    when the loop stops unconverged (None: with the physical rows only)."""
     from solvers.admm import ADMMSettings, ADMMSolver
 
     return SolverPolicy(ADMMSolver(ADMMSettings(finish=finish)), guess="manual", shelf=shelf_for(n_books))
@@ -78,7 +79,12 @@ def admm_strict(*, n_books: int, data: Any = None, learner: Any = None) -> Solve
 
 
 def admm_finish(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
-    return admm(n_books=n_books, finish=True)
+    """The strict claim, then the finish when the loop stops unconverged (ours; measured so in
+    BENCHMARKS.md, "The physical model")."""
+    from solvers.admm import ADMMSettings, ADMMSolver
+
+    solver = ADMMSolver(ADMMSettings.strict(finish=True))
+    return SolverPolicy(solver, guess="manual", shelf=shelf_for(n_books))
 
 
 def bonmin(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
