@@ -2,7 +2,7 @@
 
 World: verify, generator, env, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm, admm_sweep, miqp,
 pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale, coco_levers, labels.
-Policies: route, model_timing, model_profiles.
+Policies: route, model_timing, model_profiles, evaluate (a whole evaluate.py sweep).
 """
 
 from suites import (  # noqa: F401
@@ -13,6 +13,7 @@ from suites import (  # noqa: F401
     coco_scale,
     coco_step,
     env,
+    evaluate,
     exact,
     generator,
     labels,
