@@ -76,6 +76,11 @@ FIGURES = (
     Figure(S, "exact re-solve from the MPCC's own solutions: median / p90, verified", ("exact",),
            ("median", "p90", "verified"), "{0:.2f} / {1:.2f} ms, {k} of {of} verified",
            {"source": "own_mpcc", "normals": "mix", "lean": "contact", "kkt": "sparse_ldlt_cond"}),
+    Figure(S, "ADMM, the paper's row (binary_scale 1, no exact-row check), 150 training seeds: claimed / "
+           "verified", ("admm_sweep",), ("claimed", "verified"), "{0:.1f} % / {1:.1f} %",
+           {"setting": "binary_scale=1, exact_tol=None"}),
+    Figure(S, "ADMM, the strict claim (admm_strict), 150 training seeds: claimed / verified", ("admm_sweep",),
+           ("claimed", "verified"), "{0:.1f} % / {1:.1f} %", {"setting": "strict (binary_scale=M, exact_tol=1e-3)"}),
     Figure(L, "KNN query, brute force, continuous x (k = 3): median / p99", ("learner_speed",),
            ("median", "p99"), "{0:.3f} / {1:.3f} ms ({rows} rows)",
            {"learner": "knn", "target": "x", "search": "brute"}),
