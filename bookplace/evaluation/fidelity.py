@@ -10,7 +10,8 @@ time, average objective and trials (ADMM: iterations) over the instances the pap
 as solved, as the paper averages over its successes.
 
 Written as ``fidelity.md`` by ``evaluate.py`` whenever a run holds a Table I row;
-``evaluate.py --readme README.md`` also puts it between the README's results markers.
+``evaluate.py --readme README.md`` also puts it between the README's results markers, each row at
+its largest data size (the full table stays in ``fidelity.md``).
 """
 
 from __future__ import annotations
@@ -72,8 +73,9 @@ def _line(row: str, size: int, method: str, kind: str, recs: list[dict], paper: 
     return "| " + " | ".join(cells) + " |"
 
 
-def fidelity_table(records: list[dict], n_books: int = 3) -> str:
-    """The table as markdown (empty when the records hold no Table I row)."""
+def fidelity_table(records: list[dict], n_books: int = 3, largest_only: bool = False) -> str:
+    """The table as markdown (empty when the records hold no Table I row); ``largest_only``: each
+    row at its largest data size only (the README's compact form)."""
     by: dict[tuple[str, int], list[dict]] = {}
     for r in records:
         by.setdefault((r["method"], r["data_size"]), []).append(r)
@@ -83,7 +85,7 @@ def fidelity_table(records: list[dict], n_books: int = 3) -> str:
         if row not in known:
             continue
         sizes = sorted({s for (m, s) in by if m == row})
-        for size in sizes:
+        for size in sizes[-1:] if largest_only else sizes:
             paper = policy_spec(row).paper.get(size, ()) if n_books == 3 else ()
             lines.append(_line(row, size, row, "paper", by[(row, size)], paper))
             for kind, methods in (("variant", extra["variants"]), ("ours", extra["departures"])):
@@ -117,5 +119,6 @@ def write_fidelity(records: list[dict], out: Path, n_books: int = 3, readme: Pat
             raise ValueError(f"{readme} has no {README_START} … {README_END} markers for the table")
         head, rest = text.split(README_START, 1)
         _, tail = rest.split(README_END, 1)
-        Path(readme).write_text(f"{head}{README_START}\n{table}{README_END}{tail}")
+        compact = fidelity_table(records, n_books, largest_only=True)
+        Path(readme).write_text(f"{head}{README_START}\n{compact}{README_END}{tail}")
     return table
