@@ -45,6 +45,7 @@ from learners.dataset import (
     shard_status,
     write_shard,
 )
+from learners.files import write_atomically
 
 # each label source is a policy of the composition layer: the MPCC from the manual guess, or the
 # full MIQP started from that MPCC's solution (bookplace.policies.composites.StartedMIQP); "best" is the
@@ -360,9 +361,7 @@ def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
         "git_commit": _git_commit(),
         "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    tmp = meta_path.with_name(".tmp-meta.json")
-    tmp.write_text(json.dumps(meta, indent=2))
-    os.replace(tmp, meta_path)
+    write_atomically(meta_path, json.dumps(meta, indent=2))
     jobs = plan(config, directory)
     status = {j.name: shard_status(j) for j in jobs}
     corrupt = sorted(name for name, v in status.items() if v == "corrupt")

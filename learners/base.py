@@ -25,13 +25,14 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
+
+from learners.files import replacing, write_atomically
 
 ARTIFACT_FORMAT = 2  # bump when a saved learner's layout changes; 1 was meta.json + a pickled state.pkl
 META_FILE = "meta.json"
@@ -164,15 +165,12 @@ def save_artifact(path: Path, meta: ArtifactMeta, arrays: Mapping[str, np.ndarra
     for name, a in values.items():
         if a.dtype.hasobject:
             raise ValueError(f"artifact array {name!r} holds Python objects; only plain arrays are saved")
-    tmp = path / (ARRAYS_FILE + ".tmp")
-    with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to the temporary name
+    with replacing(path / ARRAYS_FILE) as (f, tmp):  # a file object: np.savez adds no ".npz" to it
         np.savez(f, **values)
-    meta = replace(meta, format=ARTIFACT_FORMAT, arrays_sha256=file_sha256(tmp))
-    text = json.dumps(asdict(meta), indent=2)  # before any rename: a non-JSON setting fails here
-    os.replace(tmp, path / ARRAYS_FILE)
-    tmp = path / (META_FILE + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path / META_FILE)
+        f.flush()
+        meta = replace(meta, format=ARTIFACT_FORMAT, arrays_sha256=file_sha256(tmp))
+        text = json.dumps(asdict(meta), indent=2)  # before any rename: a non-JSON setting fails here
+    write_atomically(path / META_FILE, text)
     (path / LEGACY_FILE).unlink(missing_ok=True)
 
 

@@ -25,7 +25,6 @@ torch is imported lazily: install the ``learn`` extra (``pip install -e '.[learn
 from __future__ import annotations
 
 import copy
-import os
 import pickle
 import time
 from dataclasses import asdict, dataclass, replace
@@ -45,6 +44,7 @@ from learners.base import (
     smallest_k,
     training_arrays,
 )
+from learners.files import replacing
 
 STRATEGIES = ("all", "modes_theta_a", "modes")
 PROPOSE_FROM = ("first", "nearest")
@@ -152,9 +152,8 @@ def _save_checkpoint(path: str | Path, **state: Any) -> None:
     torch = _torch()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+    with replacing(path) as (f, _):
+        torch.save(state, f)
 
 
 def _load_checkpoint(path: str | Path) -> dict[str, Any]:

@@ -26,7 +26,6 @@ and a generated range may not cross it.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import zipfile
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from learners.base import file_sha256
+from learners.files import replacing, write_atomically
 
 FORMAT_VERSION = 2  # 2: the MPCC label's multipliers lam_x, lam_g per row (primal-dual warm starts)
 LABELS = ("mpcc", "miqp", "best")  # the label sources bookplace.collect knows
@@ -129,15 +129,11 @@ def plan_shards(
 def write_shard(job: ShardJob, rows: list[dict[str, Any]]) -> None:
     """Write the labelled ``rows`` of ``job`` atomically: a temporary file, its sidecar, then the rename."""
     arrays = {c: np.array([r[c] for r in rows]) for c in columns_for(job.label)}
-    final = Path(job.directory) / job.name
-    tmp = final.with_name(f".tmp-{os.getpid()}-{job.name}")
-    with open(tmp, "wb") as fh:
+    with replacing(Path(job.directory) / job.name) as (fh, tmp):
         np.savez(fh, **arrays)
         fh.flush()
-        os.fsync(fh.fileno())
-    # the sidecar goes first: a shard in place always has the sidecar of its own content
-    write_atomically(Path(job.directory) / job.sidecar, _sidecar_text(job, tmp))
-    os.replace(tmp, final)
+        # the sidecar goes first: a shard in place always has the sidecar of its own content
+        write_atomically(Path(job.directory) / job.sidecar, _sidecar_text(job, tmp))
 
 
 def meta_plan(meta: dict[str, Any], directory: str | Path) -> list[ShardJob]:
@@ -163,15 +159,6 @@ def meta_plan(meta: dict[str, Any], directory: str | Path) -> list[ShardJob]:
 def _sidecar_text(job: ShardJob, path: Path) -> str:
     """A shard's sidecar: what it holds and the SHA-256 of its bytes."""
     return json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": file_sha256(path)})
-
-
-def write_atomically(path: Path, text: str) -> None:
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def _read_sidecar(job: ShardJob) -> dict[str, Any] | None:

@@ -43,6 +43,7 @@ from bookplace.policies.registry import (
     takes_option,
 )
 from bookshelf_env import Instance, Tolerances
+from learners.files import write_atomically
 
 CHUNK = 5  # instances per unit of work: the granularity of progress and of resuming
 # per process: each (method, size, run identity) is built once; the identity keeps a policy of
@@ -118,9 +119,7 @@ def run(args: EvalConfig) -> list[dict]:
         path.unlink()
     done = load_done(path)
     # Rewrite what survived, so a torn line from an interrupted run cannot linger.
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
-    os.replace(tmp, path)
+    write_atomically(path, "".join(json.dumps(r) + "\n" for r in done.values()))
     jobs = []
     identities = {}
     known = load_identities(args.out)
@@ -189,9 +188,7 @@ def load_identities(out: Path) -> dict[str, Any]:
 
 
 def write_identities(out: Path, known: dict[str, Any]) -> None:
-    tmp = out / f".{IDENTITIES_FILE}.tmp"
-    tmp.write_text(json.dumps(known, sort_keys=True))
-    os.replace(tmp, out / IDENTITIES_FILE)
+    write_atomically(out / IDENTITIES_FILE, json.dumps(known, sort_keys=True))
 
 
 def report_stale(method: str, identity: str, inputs: dict, records: Any, known: dict[str, Any]) -> None:
