@@ -65,3 +65,20 @@ def check_readable(path: str | Path, max_bytes: int, what: str) -> int:
             f"{what} may hold: not one this code wrote"
         )
     return info.st_size
+
+
+def check_output_folder(path: str | Path, what: str) -> None:
+    """Check that ``path`` is a folder or can be made one, before any work starts.
+
+    Raises:
+        ValueError: ``path`` is a file or a device, a part of it is a file, or the nearest existing
+            folder is not writable; the message names ``what`` (e.g. ``"--out"``).
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {path} is a file, not a folder: give a folder to write into, or a new path")
+    existing = next((p for p in (path, *path.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise ValueError(f"{what} {path}: {existing} is a file, so no folder can be made under it")
+    if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+        raise ValueError(f"{what} {path}: {existing} is not writable")

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from bookplace.commands.flags import add_dataclass_arguments, dataclass_values
+from learners.files import check_output_folder
 
 USAGE = """Offline data generation and learner training from the command line (CleanRL-style script).
 
@@ -66,6 +67,9 @@ class GenerateArgs:
     max_shards: int | None = field(default=None, metadata={"help": "stop after this many new shards"})
     no_progress: bool = field(default=False, metadata={"help": "no tqdm progress bar"})
 
+    def __post_init__(self) -> None:
+        check_output_folder(self.out, "--out")
+
 
 @dataclass(frozen=True)
 class FitArgs:
@@ -92,6 +96,7 @@ class FitArgs:
     )
 
     def __post_init__(self) -> None:
+        check_output_folder(self.out, "--out")
         if self.epochs_this_call is not None and (self.learner != "coco" or self.epochs_this_call < 0):
             raise ValueError(
                 f"--epochs-this-call needs --learner coco and a count >= 0, got {self.epochs_this_call!r} "
@@ -132,6 +137,8 @@ class ExportArgs:
     overwrite: bool = field(default=False, metadata={"help": "replace an existing dataset of this id"})
 
     def __post_init__(self) -> None:
+        if self.data_path is not None:
+            check_output_folder(self.data_path, "--data-path")
         if self.n is not None and self.n < 1:
             raise ValueError(f"--n must be >= 1, got {self.n}")
         if self.seed_start < 0 or self.size < 1:
@@ -234,8 +241,11 @@ def export_minari(args: ExportArgs) -> Any:
         if spec.needs_data:
             from bookplace.collect import solved_training_set
 
-            if args.data is None:
-                raise ValueError(f"--method {args.method} is data-driven: give --data DIR, its training set")
+            if args.data is None or not (Path(args.data) / "meta.json").is_file():
+                raise ValueError(
+                    f"--method {args.method} is data-driven: --data must be a dataset train.py generate "
+                    f"made (a folder with meta.json), got {args.data}"
+                )
             data = solved_training_set(args.data, args.size)
         policy = make_policy(args.method, data=data)
         n = args.n or 100

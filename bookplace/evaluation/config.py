@@ -9,6 +9,7 @@ from pathlib import Path
 
 from bookplace.policies.registry import available_policies, policy_spec
 from bookshelf_env import TEST_SEED_OFFSET, TOLERANCE_PRESETS, GeneratorConfig
+from learners.files import check_output_folder
 from solvers.model import MODEL_PROFILES
 
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
@@ -118,6 +119,8 @@ class EvalConfig:
     )
 
     def __post_init__(self) -> None:
+        for flag, folder in (("--out", self.out), ("--data-dir", self.data_dir)):
+            check_output_folder(folder, flag)
         known = available_policies()
         unknown = [m for m in self.methods if m not in known]
         if unknown:

@@ -5,12 +5,15 @@ other runs' records to this run's instances (the best-known reference)."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from bookplace.evaluation.tables import best_known
 from bookshelf_env import Instance, Tolerances, verify
+from learners.files import check_readable
 from solvers.result import SolveResult
 
 
@@ -62,7 +65,9 @@ def record_key(rec: dict) -> tuple:
     return (rec["method"], rec["data_size"], rec["seed"], rec.get("identity"))
 
 
-RECORD_KEYS = ("method", "data_size", "seed", "verified_success", "solver_success", "solve_time_s")
+RECORD_KEYS = (
+    "method", "data_size", "seed", "n_books", "theta", "verified_success", "solver_success", "solve_time_s"
+)  # fmt: skip
 
 
 def load_done(path: Path) -> dict[tuple, dict]:
@@ -74,7 +79,13 @@ def load_done(path: Path) -> dict[tuple, dict]:
     done: dict[tuple, dict] = {}
     if not path.exists():
         return done
-    text = path.read_text()
+    if not path.is_file():
+        raise InputError(f"{path} is not a file: it must be the records evaluate.py wrote")
+    try:
+        check_readable(path, MAX_RESULTS_BYTES, "a results.jsonl")
+        text = path.read_text()
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        raise InputError(f"{path} cannot be read as records: {e}") from None
     lines = text.splitlines()
     for number, line in enumerate(lines, 1):
         try:
@@ -86,8 +97,55 @@ def load_done(path: Path) -> dict[tuple, dict]:
         missing = [k for k in RECORD_KEYS if k not in rec] if isinstance(rec, dict) else list(RECORD_KEYS)
         if missing:
             raise InputError(f"{path} line {number} is not a result record: it lacks {missing}")
+        problem = record_problem(rec)
+        if problem:
+            raise InputError(f"{path} line {number} is not a result record evaluate.py writes: {problem}")
         done[record_key(rec)] = rec
     return done
+
+
+MAX_RESULTS_BYTES = 4 << 30  # a results.jsonl of 4 GiB is about a million records with their instances
+
+
+def _number(v: Any, finite: bool = True) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and (not finite or math.isfinite(v))
+
+
+def record_problem(rec: dict) -> str:
+    """What makes ``rec`` not a record this code writes (wrong types, NaN, a misshapen Θ or placement),
+    or ``""``: the summary and figures read these fields."""
+    checks = [
+        ("method", isinstance(rec["method"], str) and bool(rec["method"])),
+        ("data_size", isinstance(rec["data_size"], int) and not isinstance(rec["data_size"], bool)),
+        ("seed", isinstance(rec["seed"], int) and not isinstance(rec["seed"], bool)),
+        ("verified_success", isinstance(rec["verified_success"], bool)),
+        ("solver_success", isinstance(rec["solver_success"], bool)),
+        ("solve_time_s", _number(rec["solve_time_s"]) and rec["solve_time_s"] >= 0),
+    ]
+    for key in ("objective", "cost"):
+        if key in rec:
+            checks.append((key, rec[key] is None or _number(rec[key])))
+    if "trials" in rec:
+        checks.append(("trials", isinstance(rec["trials"], int) and not isinstance(rec["trials"], bool)))
+    for key in ("any_candidate_claimed", "fallback_used"):
+        if key in rec:
+            checks.append((key, isinstance(rec[key], bool)))
+    n = rec.get("n_books", 3)
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        return "bad n_books (an int >= 1)"
+    if "theta" in rec:
+        t = rec["theta"]
+        ok = isinstance(t, list) and len(t) == 5 * n + 2 and all(_number(v) for v in t)
+        checks.append((f"theta (5N + 2 = {5 * n + 2} finite numbers)", ok))
+    if rec.get("placement") is not None:
+        p = rec["placement"]
+        ok = isinstance(p, list) and len(p) == n + 1
+        ok = ok and all(isinstance(row, list) and len(row) == 3 and all(_number(v) for v in row) for row in p)
+        checks.append((f"placement (None or {n + 1} rows of 3 finite numbers)", ok))
+    if "instance" in rec:
+        checks.append(("instance", isinstance(rec["instance"], dict)))
+    bad = [name for name, ok in checks if not ok]
+    return f"bad {', '.join(bad)}" if bad else ""
 
 
 def reference_records(folders: tuple[Path, ...], records: list[dict]) -> list[dict]:
