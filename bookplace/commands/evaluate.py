@@ -3,10 +3,9 @@ and bad input as one line on stderr with exit code 2 (no traceback)."""
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from bookplace.commands.flags import add_dataclass_arguments, dataclass_values
+from bookplace.commands.flags import OneLineParser, add_dataclass_arguments, dataclass_values
 from bookplace.evaluation import QUICK_METHODS, EvalConfig, InputError, evaluate
 
 USAGE = """Benchmark sweep: methods × training sizes × a fixed seeded test set, beside the paper's Table I.
@@ -25,7 +24,7 @@ numbers), and figures as PNG and PDF. The methods are bookplace.available_polici
 
 def parse_args(argv: list[str] | None = None) -> EvalConfig:
     """The sweep ``argv`` asks for (``--quick``: 20 instances, 100 training rows, the quick methods)."""
-    parser = argparse.ArgumentParser(description=USAGE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog="evaluate.py", description=USAGE)
     add_dataclass_arguments(parser, EvalConfig)
     values = dataclass_values(parser.parse_args(argv), EvalConfig)
     if values["fidelity"]:
@@ -50,6 +49,6 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(2) from None
     try:
         evaluate(args)
-    except (InputError, DatasetMismatchError) as e:  # a bad input file: likewise
+    except (InputError, DatasetMismatchError, OSError) as e:  # a bad input file or folder: likewise
         print(f"evaluate.py: {e}", file=sys.stderr)
         raise SystemExit(2) from None

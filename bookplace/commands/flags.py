@@ -14,7 +14,7 @@ import dataclasses
 import types
 import typing
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, NoReturn, get_type_hints
 
 _SCALARS = (int, float, str, Path)
 
@@ -28,6 +28,22 @@ def _base(kind: Any) -> tuple[Any, bool]:
     if typing.get_origin(kind) is tuple:
         return typing.get_args(kind)[0], True
     return kind, False
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr and exit code 2 (argparse's own
+    print the whole usage first); its subcommand parsers are of the same kind."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def add_subparsers(self, **kwargs: Any) -> Any:
+        kwargs.setdefault("parser_class", OneLineParser)
+        return super().add_subparsers(**kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} (--help lists the flags)\n")
 
 
 def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:

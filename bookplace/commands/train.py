@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from bookplace.commands.flags import add_dataclass_arguments, dataclass_values
+from bookplace.commands.flags import OneLineParser, add_dataclass_arguments, dataclass_values
 from learners.files import check_output_folder
 
 USAGE = """Offline data generation and learner training from the command line (CleanRL-style script).
@@ -149,7 +149,7 @@ SUBCOMMANDS: dict[str, type] = {"generate": GenerateArgs, "fit": FitArgs, "expor
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=USAGE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog="train.py", description=USAGE)
     sub = parser.add_subparsers(dest="command", required=True)
     for name, cls in SUBCOMMANDS.items():
         add_dataclass_arguments(sub.add_parser(name, help=cls.__doc__, description=cls.__doc__), cls)
@@ -287,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         args = cls(**values)
         {"generate": generate, "fit": fit, "export-minari": export_minari}[ns.command](args)
     # bad settings or paths, or a missing optional extra (Ray, Minari): a message, no traceback
-    except (ValueError, FileNotFoundError, ImportError) as e:
+    except (ValueError, OSError, ImportError) as e:
         print(f"train.py {ns.command}: {e}", file=sys.stderr)
         return 2
     return 0

@@ -112,8 +112,11 @@ def run(args: EvalConfig) -> list[dict]:
         sizes: tuple[int, ...] = (artifact_meta(args)["data_size"],)
     else:
         sizes = args.sizes
-    tests = test_set(args)  # a bad Θ file fails here, before anything is written
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--out {args.out} cannot be made: {e.strerror or e}") from None
+    tests = test_set(args)  # a bad Θ file fails here, before any record is written
     path = args.out / "results.jsonl"
     if args.overwrite and path.exists():
         path.unlink()
