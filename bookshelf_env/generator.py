@@ -107,8 +107,12 @@ class GeneratorConfig:
             value = getattr(self, name)
             if not isinstance(value, numbers.Real) or not np.isfinite(value) or value <= 0:
                 raise ValueError(f"GeneratorConfig.{name} must be positive, got {value!r}")
+        if not 0 < self.settle_time <= 60.0:  # s of simulated time; more would only hang the generator
+            raise ValueError(f"GeneratorConfig.settle_time must be in (0, 60] s, got {self.settle_time!r}")
         if self.max_attempts < 1 or self.rest_frames < 1:
             raise ValueError("GeneratorConfig.max_attempts and rest_frames must be >= 1")
+        if not isinstance(self.physics, PhysicsConfig):
+            raise ValueError(f"GeneratorConfig.physics must be a PhysicsConfig, got {self.physics!r}")
         if self.shelf is not None and not isinstance(self.shelf, Shelf):
             raise ValueError(f"GeneratorConfig.shelf must be a Shelf or None, got {self.shelf!r}")
         shelf = self.resolved_shelf

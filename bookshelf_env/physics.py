@@ -25,7 +25,7 @@ from pymunk._chipmunk_cffi import ffi as _ffi
 from pymunk._chipmunk_cffi import lib as _chipmunk
 from pymunk.batch import BodyFields
 
-from bookshelf_env.geometry import Shelf
+from bookshelf_env.geometry import BOOK_SIZE_RANGE_PX, POSE_LIMIT_PX, Shelf
 
 
 @dataclass(frozen=True)
@@ -47,21 +47,27 @@ class PhysicsConfig:
         positive = ("gravity", "frame_dt", "book_mass", "wall_thickness")
         for name in positive:
             value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
+            if not _real(value) or not np.isfinite(value) or value <= 0:
                 raise ValueError(f"PhysicsConfig.{name} must be positive and finite, got {value!r}")
-        for name in ("substeps", "iterations"):
+        if not 1e-4 <= self.frame_dt <= 0.1:  # a smaller frame makes a settle of seconds take hours
+            raise ValueError(f"PhysicsConfig.frame_dt must be in [1e-4, 0.1] s, got {self.frame_dt!r}")
+        for name, most in (("substeps", 100), ("iterations", 1000)):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"PhysicsConfig.{name} must be an int >= 1, got {value!r}")
+            if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= most:
+                raise ValueError(f"PhysicsConfig.{name} must be an int in 1..{most}, got {value!r}")
         for name in ("book_friction", "wall_friction", "wall_elasticity", "corner_radius"):
             value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
+            if not _real(value) or not np.isfinite(value) or value < 0:
                 raise ValueError(f"PhysicsConfig.{name} must be >= 0 and finite, got {value!r}")
         if self.corner_radius >= 5.0:
             raise ValueError(
                 f"PhysicsConfig.corner_radius must be below half the thinnest book (5 px), "
                 f"got {self.corner_radius!r}"
             )
+
+
+def _real(value: object) -> bool:
+    return isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -157,6 +163,42 @@ class StabilityReport:
         return float(self.rotation.max(initial=0.0))
 
 
+ANGLE_LIMIT_RAD = 100.0  # |θ| of a pose given to the simulator (far beyond any half turn)
+
+
+def checked_bodies(sizes: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``sizes`` (B, 2) and ``poses`` (B, 3) as float arrays, checked before chipmunk sees them: a book
+    of zero, negative or non-finite size aborts the interpreter there (a zero moment of inertia),
+    and a huge or non-finite pose is simulated into nonsense.
+
+    Raises:
+        ValueError: wrong shapes, a size outside ``BOOK_SIZE_RANGE_PX``, a non-finite pose, a position
+            beyond ``POSE_LIMIT_PX`` or an angle beyond ``ANGLE_LIMIT_RAD``; the message names the book.
+    """
+    try:
+        sizes = np.array(sizes, dtype=float)
+        poses = np.array(poses, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"book sizes and poses must be arrays of numbers: {e}") from None
+    if sizes.ndim != 2 or sizes.shape[1:] != (2,) or poses.ndim != 2 or poses.shape[1:] != (3,):
+        raise ValueError(f"sizes must be (B, 2) and poses (B, 3), got {sizes.shape} and {poses.shape}")
+    if len(sizes) != len(poses) or len(sizes) == 0:
+        raise ValueError(f"one pose per book and at least one book: {len(sizes)} sizes, {len(poses)} poses")
+    lo, hi = BOOK_SIZE_RANGE_PX
+    for i, (w, h) in enumerate(sizes):
+        if not (np.isfinite(w) and np.isfinite(h) and lo <= w <= hi and lo <= h <= hi):
+            raise ValueError(f"book {i} has size {w:g} × {h:g} px; each side must be in [{lo:g}, {hi:g}] px")
+    for i, (x, y, theta) in enumerate(poses):
+        if not np.all(np.isfinite((x, y, theta))):
+            raise ValueError(f"book {i} has a non-finite pose ({x:g}, {y:g}, {theta:g})")
+        if max(abs(x), abs(y)) > POSE_LIMIT_PX or abs(theta) > ANGLE_LIMIT_RAD:
+            raise ValueError(
+                f"book {i} is posed at ({x:g}, {y:g}, {theta:g}): |x|, |y| must be at most "
+                f"{POSE_LIMIT_PX:g} px and |θ| at most {ANGLE_LIMIT_RAD:g} rad"
+            )
+    return sizes, poses
+
+
 class ShelfWorld:
     """A pymunk space with the shelf's walls and floor and one dynamic body per book.
 
@@ -172,11 +214,12 @@ class ShelfWorld:
         config: PhysicsConfig | None = None,
     ) -> None:
         self.config = config or PhysicsConfig()
+        if not isinstance(self.config, PhysicsConfig):
+            raise ValueError(f"ShelfWorld.config must be a PhysicsConfig, got {config!r}")
+        if not isinstance(shelf, Shelf):
+            raise ValueError(f"ShelfWorld.shelf must be a Shelf, got {shelf!r}")
         self.shelf = shelf
-        sizes = np.asarray(sizes, dtype=float).reshape(-1, 2)
-        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        if len(sizes) != len(poses):
-            raise ValueError(f"ShelfWorld needs one pose per book: {len(sizes)} sizes, {len(poses)} poses")
+        sizes, poses = checked_bodies(sizes, poses)
         cfg = self.config
         space = pymunk.Space()
         space.solver_mode = pymunk.SolverMode.BASELINE

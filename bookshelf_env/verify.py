@@ -102,6 +102,8 @@ class Tolerances:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"Tolerances.{name} must be >= 0 and finite, got {value!r}")
+        if self.settle_time > 60.0:  # s simulated per verify; more only makes a call take minutes
+            raise ValueError(f"Tolerances.settle_time must be at most 60 s, got {self.settle_time!r}")
         if not -1.0 <= self.upright_cos <= 1.0:
             raise ValueError(f"Tolerances.upright_cos must be in [-1, 1], got {self.upright_cos!r}")
         if not isinstance(self.early_stop, bool):
