@@ -417,8 +417,9 @@ def solved_training_set(
         n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
         print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
         generate(GenerationConfig(n=n, n_books=n_books, label=label, jobs=jobs, shard_size=shard), directory)
-    train = load(directory, allow_partial=True).solved(size)
-    if len(train.theta) < size:
-        raise RuntimeError(f"{directory} yields only {len(train.theta)} solved rows, fewer than {size}")
+    try:
+        train = load(directory, allow_partial=True).solved(size)
+    except ValueError as e:  # ten rounds of labelling did not reach the count
+        raise RuntimeError(f"{directory}: {e}") from None
     train.meta["directory"] = str(directory)
     return train

@@ -11,6 +11,8 @@ from bookshelf_env.geometry import POSE_LIMIT_PX, Book, Shelf, pack_theta, unpac
 
 
 def _frozen_array(values: Any, shape_tail: int, name: str) -> np.ndarray:
+    if np.ma.is_masked(values):
+        raise ValueError(f"{name} must be plain numbers; this masked array has masked entries")
     try:
         arr = np.array(values, dtype=float)
     except (TypeError, ValueError, OverflowError) as e:
@@ -51,9 +53,17 @@ class Instance:
     before_placement: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.shelf, Shelf):
+            raise ValueError(f"Instance.shelf must be a Shelf, got {self.shelf!r}")
+        if isinstance(self.stored, str | bytes) or not hasattr(self.stored, "__iter__"):
+            raise ValueError(f"Instance.stored must be a sequence of Book, got {self.stored!r}")
         object.__setattr__(self, "stored", tuple(self.stored))
         if len(self.stored) < 1:
             raise ValueError("an Instance needs at least one stored book")
+        for i, book in enumerate((*self.stored, self.in_hand)):
+            if not isinstance(book, Book):
+                where = "Instance.in_hand" if i == len(self.stored) else f"Instance.stored[{i}]"
+                raise ValueError(f"{where} must be a Book, got {book!r}")
         poses = _frozen_array(self.stored_poses, 3, "stored_poses")
         if len(poses) != len(self.stored):
             raise ValueError(f"stored_poses has {len(poses)} rows for {len(self.stored)} stored books")

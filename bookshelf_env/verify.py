@@ -182,8 +182,10 @@ def check_placement(instance: Instance, placement: np.ndarray) -> np.ndarray:
     """Validate a placement's shape and values; return it as float64 (N+1, 3).
 
     Raises:
-        ValueError: wrong shape, or a NaN or infinite entry.
+        ValueError: wrong shape, a NaN or infinite entry, or a masked array with masked entries.
     """
+    if np.ma.is_masked(placement):  # np.asarray would drop the mask and judge the hidden numbers
+        raise ValueError("a placement must be plain numbers; this masked array has masked entries")
     try:
         arr = np.asarray(placement, dtype=float)
     except (TypeError, ValueError, OverflowError) as e:

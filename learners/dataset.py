@@ -308,12 +308,21 @@ class Dataset:
         """The first ``size`` (default: all) verify-successful rows by seed, as a training set.
 
         Returns a :class:`learners.base.ArrayData` with ``theta``, ``x``, ``binaries``, the MPCC
-        multipliers ``lam_x``, ``lam_g`` and the rows' seeds in ``meta["seeds"]``; it holds fewer
-        than ``size`` rows if the data has fewer.
+        multipliers ``lam_x``, ``lam_g`` and the rows' seeds in ``meta["seeds"]``.
+
+        Raises:
+            ValueError: the data has fewer than ``size`` verify-successful rows (label more with
+                ``train.py generate --n``, or ask for fewer).
         """
         from learners.base import ArrayData
 
-        keep = np.flatnonzero(self["success"])[:size]
+        solved = np.flatnonzero(self["success"])
+        if size is not None and len(solved) < size:
+            raise ValueError(
+                f"the dataset has {len(solved)} verify-successful rows of {len(self)}, fewer than the "
+                f"{size} asked for: label more (train.py generate --n) or ask for fewer"
+            )
+        keep = solved[:size]
         return ArrayData(
             theta=self["theta"][keep],
             x=self["x"][keep],

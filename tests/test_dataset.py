@@ -211,3 +211,14 @@ def test_a_corrupt_shard_is_a_one_line_cli_error(pristine, tmp_path):
     )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert SECOND in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_asking_for_more_solved_rows_than_the_data_has_is_an_error_not_fewer_rows(tmp_path):
+    generate(tiny(n=3), tmp_path)
+    data = load(tmp_path)
+    solved = int(data["success"].sum())
+    assert len(data.solved(solved).theta) == solved
+    with pytest.raises(
+        ValueError, match=f"{solved} verify-successful rows of 3, fewer than the {solved + 1}"
+    ):
+        data.solved(solved + 1)

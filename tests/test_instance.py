@@ -1,4 +1,5 @@
 import json
+import re
 
 import numpy as np
 import pytest
@@ -79,3 +80,29 @@ def test_a_placement_of_huge_coordinates_is_judged_not_simulated(instances):
     placement[0, 0] = 1e308
     verdict = verify(inst, placement)
     assert not verdict.success and "outside_shelf" in verdict.kinds()
+
+
+@pytest.mark.parametrize(
+    "field, value, says",
+    [("shelf", None, "Instance.shelf"), ("shelf", "176x110", "Instance.shelf"), ("stored", (1,), "stored[0]"),
+     ("stored", "ab", "sequence of Book"), ("in_hand", (20, 60), "Instance.in_hand")],
+)  # fmt: skip
+def test_an_instance_of_the_wrong_parts_is_refused_naming_the_part(field, value, says):
+    from bookshelf_env import Book, Instance, Shelf
+
+    parts = {
+        "shelf": Shelf(),
+        "stored": (Book(20, 60),),
+        "stored_poses": [[0.0, 30.0, 0.0]],
+        "in_hand": Book(20, 60),
+    }
+    with pytest.raises(ValueError, match=re.escape(says)):
+        Instance(**{**parts, field: value})
+
+
+def test_masked_poses_are_refused_not_read_through_their_mask():
+    from bookshelf_env import Book, Instance, Shelf
+
+    poses = np.ma.masked_array([[0.0, 30.0, 0.0]], mask=[[True, False, False]])
+    with pytest.raises(ValueError, match="masked"):
+        Instance(Shelf(), (Book(20, 60),), poses, Book(20, 60))

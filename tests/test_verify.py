@@ -133,3 +133,14 @@ def test_verify_never_crashes_on_any_placement(placement):
     assert verdict.cost >= 0 and not np.isnan(verdict.objective)
     if np.abs(placement[:, :2]).max() > 1e4:
         assert not verdict.success and "outside_shelf" in verdict.kinds()
+
+
+def test_a_masked_placement_is_refused():
+    from bookshelf_env import TEST_SEED_OFFSET, sample_instance
+    from solvers.constructive import constructive_placement
+
+    inst = sample_instance(np.random.default_rng(TEST_SEED_OFFSET))
+    good = constructive_placement(inst)
+    assert verify(inst, np.ma.masked_array(good, mask=False)).success  # no entry masked: plain numbers
+    with pytest.raises(ValueError, match="masked"):
+        verify(inst, np.ma.masked_array(good, mask=np.eye(len(good), 3, dtype=bool)))

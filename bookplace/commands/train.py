@@ -192,10 +192,11 @@ def fit(args: FitArgs) -> Path:
 
     if args.epochs_this_call == 0 and not (Path(args.out) / "checkpoint.pt").exists():
         raise ValueError(f"--epochs-this-call 0 saves a checkpoint, and {args.out} holds none")
-    train = load(args.data, allow_partial=True).solved(args.size)
+    try:
+        train = load(args.data, allow_partial=True).solved(args.size)
+    except ValueError as e:
+        raise ValueError(f"{args.data}: {e} (--size {args.size})") from None
     rows = len(train.theta)
-    if args.size is not None and rows < args.size:
-        raise ValueError(f"{args.data} has {rows} solved rows, fewer than --size {args.size}")
     start = time.perf_counter()
     if args.learner == "knn":
         from learners.knn import KNNConfig, KNNProposer
