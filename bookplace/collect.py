@@ -323,22 +323,11 @@ def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[
         for job in todo:
             yield solve_shard(job, config.miqp_time_limit)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from functools import partial
 
-    from bookplace.workers import die_with_parent
+    from bookplace.workers import pool_map
 
-    ctx = multiprocessing.get_context("spawn")  # no forked casadi / pymunk state
-    with ProcessPoolExecutor(
-        max_workers=config.jobs, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)
-    ) as pool:
-        futures = [pool.submit(solve_shard, job, config.miqp_time_limit) for job in todo]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        finally:
-            for fut in futures:
-                fut.cancel()
+    yield from pool_map(partial(solve_shard, miqp_time_limit=config.miqp_time_limit), todo, config.jobs)
 
 
 def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:

@@ -69,3 +69,47 @@ def test_pool_workers_exit_when_the_parent_is_killed(tmp_path, script):
             os.killpg(proc.pid, signal.SIGKILL)  # whatever of this test's process group is left
         except ProcessLookupError:
             pass
+
+
+def test_a_script_without_a_main_guard_ends_fast_and_says_what_to_add(tmp_path):
+    script = tmp_path / "plugin_no_guard.py"
+    script.write_text(
+        "from bookplace.commands import evaluate\n"
+        f"evaluate.main(['--methods', 'constructive', '--n-test', '4', '--out', {str(tmp_path / 'out')!r}, "
+        "'--jobs', '2', '--pictures', '0'])\n"
+    )
+    start = time.monotonic()
+    out = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    took = time.monotonic() - start
+    assert out.returncode == 2 and took < 60, (out.returncode, took)  # 8 s on a loaded 2-core machine
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("evaluate.py: a worker process died") and 'if __name__ == "__main__":' in last
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_worker_ends_generate_with_one_line_not_a_traceback(tmp_path):
+    argv, _ = _commands(tmp_path)["generate"]
+    proc = subprocess.Popen(
+        [sys.executable, *argv], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.time() + 90
+        workers: list[int] = []
+        while time.time() < deadline and not workers:
+            workers = [c for c in _children(proc.pid) if _is_worker(c)]
+            time.sleep(0.1)
+        assert workers, "no worker appeared"
+        os.kill(workers[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 2, err
+        assert "Traceback" not in err and err.strip().splitlines()[-1].startswith(
+            "train.py generate: a worker"
+        )
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

@@ -7,6 +7,7 @@ import sys
 
 from bookplace.commands.flags import OneLineParser, add_dataclass_arguments, dataclass_values
 from bookplace.evaluation import QUICK_METHODS, EvalConfig, InputError, evaluate
+from bookplace.workers import WorkerError
 
 USAGE = """Benchmark sweep: methods × training sizes × a fixed seeded test set, beside the paper's Table I.
 
@@ -49,6 +50,6 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(2) from None
     try:
         evaluate(args)
-    except (InputError, DatasetMismatchError, OSError) as e:  # a bad input file or folder: likewise
+    except (InputError, DatasetMismatchError, OSError, WorkerError) as e:  # bad input, a dead worker
         print(f"evaluate.py: {e}", file=sys.stderr)
         raise SystemExit(2) from None

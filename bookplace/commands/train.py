@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from bookplace.commands.flags import OneLineParser, add_dataclass_arguments, dataclass_values
+from bookplace.workers import WorkerError
 from learners.files import check_output_folder
 
 USAGE = """Offline data generation and learner training from the command line (CleanRL-style script).
@@ -288,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
         args = cls(**values)
         {"generate": generate, "fit": fit, "export-minari": export_minari}[ns.command](args)
     # bad settings or paths, or a missing optional extra (Ray, Minari): a message, no traceback
-    except (ValueError, OSError, ImportError) as e:
+    except (ValueError, OSError, ImportError, WorkerError) as e:
         print(f"train.py {ns.command}: {e}", file=sys.stderr)
         return 2
     return 0

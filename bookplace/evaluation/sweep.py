@@ -42,6 +42,7 @@ from bookplace.policies.registry import (
     policy_spec,
     takes_option,
 )
+from bookplace.workers import pool_map
 from bookshelf_env import Instance, Tolerances
 from learners.files import write_atomically
 
@@ -148,28 +149,13 @@ def run(args: EvalConfig) -> list[dict]:
     write_identities(args.out, known)
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
-        pool = None
-        if args.jobs == 1:
-            chunks = map(_run_chunk, jobs)
-        else:
-            import multiprocessing as mp
-
-            from bookplace.workers import die_with_parent
-
-            ctx = mp.get_context("spawn")
-            pool = ctx.Pool(args.jobs, initializer=die_with_parent, initargs=(os.getpid(),))
-            chunks = pool.imap_unordered(_run_chunk, jobs)
-        try:
-            for recs in chunks:
-                for rec in recs:
-                    sink.write(json.dumps(rec) + "\n")
-                    done[record_key(rec)] = rec
-                sink.flush()
-                bar.update(len(recs))
-        finally:
-            if pool is not None:  # an error or an interrupt ends the workers with the parent's loop
-                pool.terminate()
-                pool.join()
+        chunks = map(_run_chunk, jobs) if args.jobs == 1 else pool_map(_run_chunk, jobs, args.jobs)
+        for recs in chunks:
+            for rec in recs:
+                sink.write(json.dumps(rec) + "\n")
+                done[record_key(rec)] = rec
+            sink.flush()
+            bar.update(len(recs))
     wanted = {s for s, _ in tests}
     return [
         r
