@@ -11,19 +11,20 @@ from dataclasses import asdict
 from typing import Any
 
 from bookplace.evaluation.config import EvalConfig
-from bookplace.evaluation.training import artifact_meta, training_dir
+from bookplace.evaluation.training import artifact_meta, theta_file_sha256, training_dir, training_fingerprint
 from bookplace.policies.composites import structure
 from bookplace.policies.registry import PolicySpec, make_learner, make_policy, takes_option
 from bookshelf_env import Tolerances
 from solvers.model import ModelConfig
 
 
-def identity_inputs(args: EvalConfig, spec: PolicySpec) -> dict[str, Any]:
-    """What decides a record's answer besides its seed and data size: the policy's factory and
-    learner, N, the verifier's tolerances, the env version, where the instances and the training
-    data come from, and the structure of the policy (every solver's settings and model rows, the
+def identity_inputs(args: EvalConfig, spec: PolicySpec, size: int = 0) -> dict[str, Any]:
+    """What decides a record's answer besides its seed: the policy's factory and learner, N, the
+    verifier's tolerances, the env version, the instances (a Θ file by its contents), the training
+    data of ``size`` (their folder and a fingerprint of the rows used; a given artifact by its arrays'
+    checksum), and the structure of the policy (every solver's settings and model rows, the
     candidate loop's k, stop rule and ranking: :func:`bookplace.policies.composites.structure`), so
-    a changed solver default is a new identity."""
+    a changed solver default, an edited Θ file or other training rows make a new identity."""
 
     def name(target: Any) -> str | None:
         if target is None or isinstance(target, str):
@@ -37,8 +38,9 @@ def identity_inputs(args: EvalConfig, spec: PolicySpec) -> dict[str, Any]:
         "n_books": args.n_books,
         "tolerances": asdict(Tolerances.preset(args.env)),
         "env": env_id(args.env),
-        "instances": str(args.theta_file) if args.theta_file is not None else "seeds",
+        "instances": "seeds" if args.theta_file is None else f"{args.theta_file}:{theta_file_sha256(args)}",
         "training_data": str(training_dir(args)) if spec.needs_data else None,
+        "training_rows": None,
         "mpcc_strategy": args.mpcc_strategy if takes_option(spec.name, "mpcc_strategy") else None,
         "model": asdict(ModelConfig.profile(args.model)),
         "structure": policy_structure(args, spec),
@@ -46,6 +48,8 @@ def identity_inputs(args: EvalConfig, spec: PolicySpec) -> dict[str, Any]:
     if args.learner_path is not None and spec.needs_data:  # a given artifact: its arrays decide
         what["training_data"] = None
         what["learner_artifact"] = artifact_meta(args)["arrays_sha256"]
+    elif spec.needs_data:
+        what["training_rows"] = training_fingerprint(args, size)
     return json.loads(json.dumps(what, sort_keys=True, default=str))
 
 
@@ -64,10 +68,10 @@ def policy_structure(args: EvalConfig, spec: PolicySpec) -> dict[str, Any]:
     return structure(policy)
 
 
-def run_identity(args: EvalConfig, spec: PolicySpec) -> str:
+def run_identity(args: EvalConfig, spec: PolicySpec, size: int = 0) -> str:
     """A hash of :func:`identity_inputs`: a rerun into the same --out reuses a record only when its
     identity matches."""
-    return identity_hash(identity_inputs(args, spec))
+    return identity_hash(identity_inputs(args, spec, size))
 
 
 def identity_hash(inputs: dict[str, Any]) -> str:

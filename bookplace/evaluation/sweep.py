@@ -31,7 +31,12 @@ from bookplace.evaluation.identity import (
 from bookplace.evaluation.records import InputError, load_done, record, record_key, reference_objectives
 from bookplace.evaluation.tables import summarise, write_summary
 from bookplace.evaluation.testset import test_set
-from bookplace.evaluation.training import artifact_meta, trained_learner, training_data
+from bookplace.evaluation.training import (
+    artifact_meta,
+    trained_learner,
+    training_data,
+    training_fingerprint,
+)
 from bookplace.policies.registry import (
     PolicySpec,
     add_spec,
@@ -66,7 +71,7 @@ def policy_for(args: EvalConfig, method: str, size: int, identity: str):
             # data are labelled only when a fit is needed
             # the paper's MPCC labels keep the cache folder they always had; other labels get their own
             root = args.data_dir / "learners" / ("" if args.label == "mpcc" else args.label)
-            path = learner_cache(method, root, args.n_books, size)
+            path = learner_cache(method, root, args.n_books, size, training_fingerprint(args, size))
             learner = fitted_learner(
                 method, lambda: training_data(args, size), path, n_books=args.n_books, refit_legacy=True
             )
@@ -125,14 +130,10 @@ def run(args: EvalConfig) -> list[dict]:
     # Rewrite what survived, so a torn line from an interrupted run cannot linger.
     write_atomically(path, "".join(json.dumps(r) + "\n" for r in done.values()))
     jobs = []
-    identities = {}
+    identities: dict[tuple[str, int], str] = {}
     known = load_identities(args.out)
     for method in methods:
         spec = policy_spec(method)
-        inputs = identity_inputs(args, spec)
-        identity = identities[method] = identity_hash(inputs)
-        known[identity] = inputs
-        report_stale(method, identity, inputs, done.values(), known)
         if args.jobs > 1 and not spec.portable:
             raise ValueError(
                 f"method {method!r} was registered with a factory worker processes cannot import: register "
@@ -142,6 +143,10 @@ def run(args: EvalConfig) -> list[dict]:
             print(f"skipping {method}: it reads the before-scene, which a Θ file does not carry")
             continue
         for size in sizes if spec.needs_data else (0,):
+            inputs = identity_inputs(args, spec, size)  # labels the training data first, if missing
+            identity = identities[(method, size)] = identity_hash(inputs)
+            known[identity] = inputs
+            report_stale(method, size, identity, inputs, done.values(), known)
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s, identity) not in done]
             if todo and spec.needs_data and args.jobs > 1:
                 policy_for(args, method, size, identity)  # data and learners are made (and cached) once, here
@@ -160,7 +165,7 @@ def run(args: EvalConfig) -> list[dict]:
     return [
         r
         for r in done.values()
-        if r["seed"] in wanted and r["method"] in identities and r.get("identity") == identities[r["method"]]
+        if r["seed"] in wanted and r.get("identity") == identities.get((r["method"], r["data_size"]))
     ]
 
 
@@ -180,28 +185,26 @@ def write_identities(out: Path, known: dict[str, Any]) -> None:
     write_atomically(out / IDENTITIES_FILE, json.dumps(known, sort_keys=True))
 
 
-def report_stale(method: str, identity: str, inputs: dict, records: Any, known: dict[str, Any]) -> None:
-    """Say so when ``--out`` holds records of ``method`` made under other settings: they stay in
-    results.jsonl, are not reused, and the method is computed anew (never mixed)."""
+def report_stale(
+    method: str, size: int, identity: str, inputs: dict, records: Any, known: dict[str, Any]
+) -> None:
+    """Say so when ``--out`` holds records of ``method`` at ``size`` made under other settings or on
+    other data: they stay in results.jsonl, are not reused, and are computed anew (never mixed)."""
     stale: dict[str | None, int] = {}
     for r in records:
-        if r["method"] == method and r.get("identity") != identity:
+        if r["method"] == method and r["data_size"] == size and r.get("identity") != identity:
             stale[r.get("identity")] = stale.get(r.get("identity"), 0) + 1
     for old, count in stale.items():
         if old in known:
             changed = changed_inputs(known[old], inputs)
-            why = (
-                "changed: "
-                + ", ".join(changed[:6])
-                + (f" and {len(changed) - 6} more" if len(changed) > 6 else "")
-            )
+            more = f" and {len(changed) - 6} more" if len(changed) > 6 else ""
+            why = "changed: " + ", ".join(changed[:6]) + more
         else:
-            why = (
-                "made before this folder recorded its settings (an older version, or another solver default)"
-            )
+            why = "made before this folder recorded its settings (an older version or another default)"
+        at = f" at data size {size}" if size else ""
         print(
-            f"note: {count} stored records of {method} were made under other settings ({why}); they are "
-            "kept in results.jsonl but not reused: computing anew"
+            f"note: {count} stored records of {method}{at} were made under other settings ({why}); they "
+            "are kept in results.jsonl but not reused: computing anew"
         )
 
 

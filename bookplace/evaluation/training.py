@@ -3,6 +3,7 @@ learner artifact a sweep was handed (``--learner-path``)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,42 @@ def training_data(args: EvalConfig, size: int):
     from bookplace.collect import solved_training_set
 
     return solved_training_set(training_dir(args), size, args.n_books, args.jobs, args.label)
+
+
+_FINGERPRINTS: dict[tuple[str, int], str] = {}  # per process: (dataset folder, size) -> fingerprint
+
+
+def training_fingerprint(args: EvalConfig, size: int) -> str:
+    """A SHA-256 of the first ``size`` solved training rows as stored: the dataset's spec and the
+    bytes of every shard up to the one holding the last of those rows (labelled first, when
+    missing). Appending rows for a larger size leaves it as it is; an edited, relabelled or foreign
+    shard among them changes it.
+
+    Raises:
+        learners.dataset.DatasetMismatchError: the stored data fail their own checks.
+    """
+    from learners.base import file_sha256
+    from learners.dataset import meta_plan, read_meta
+
+    directory = training_dir(args)
+    key = (str(directory.resolve()), size)
+    if key not in _FINGERPRINTS:
+        last = int(training_data(args, size).meta["seeds"][-1])
+        meta = read_meta(directory)
+        h = hashlib.sha256(json.dumps(meta["spec"], sort_keys=True).encode())
+        for job in meta_plan(meta, directory):
+            if job.first > last:
+                break
+            h.update(f"{job.name}:{file_sha256(directory / job.name)}".encode())
+        _FINGERPRINTS[key] = h.hexdigest()
+    return _FINGERPRINTS[key]
+
+
+def theta_file_sha256(args: EvalConfig) -> str | None:
+    """The SHA-256 of ``--theta-file``'s bytes (None without one): its contents decide the instances."""
+    from learners.base import file_sha256
+
+    return None if args.theta_file is None else file_sha256(args.theta_file)
 
 
 def artifact_meta(args: EvalConfig) -> dict[str, Any]:

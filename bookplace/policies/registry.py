@@ -215,11 +215,17 @@ def fitted_learner(
     return learner
 
 
-def learner_cache(name: str, root: str | Path, n_books: int, size: int) -> Path | None:
+def learner_cache(
+    name: str, root: str | Path, n_books: int, size: int, data: str | None = None
+) -> Path | None:
     """Where a slow-to-fit learner of ``name`` (``PolicySpec.cache``) is kept under ``root``; None
-    for learners that are fitted afresh each time (KNN)."""
+    for learners that are fitted afresh each time (KNN). ``data``, a fingerprint of the training rows
+    (:func:`bookplace.evaluation.training.training_fingerprint`), is part of the folder's name, so a
+    learner fitted on other data is never taken for this one."""
     spec = policy_spec(name)
-    return None if spec.cache is None else Path(root) / f"{spec.cache}_n{n_books}_{size}"
+    if spec.cache is None:
+        return None
+    return Path(root) / (f"{spec.cache}_n{n_books}_{size}" + (f"_{data[:12]}" if data else ""))
 
 
 def make_policy(
