@@ -1,11 +1,14 @@
 """Headless pictures of a shelf: the instance, a placement, and what the verifier found wrong.
 
-Stored books are blue, the book in hand orange. Every violation a ``Verdict`` names is marked in
-its colour (:data:`VIOLATION_COLOURS`): books in an overlapping pair, outside the shelf or upside
-down are outlined (upside down also crossed), a book above the floor gets a line down to the
-floor, and a book the stability test moved, turned or lost from the floor gets its final pose
-drawn as an outline. Without a placement the book in hand is drawn above the shelf, "in the
-hand".
+Stored books are blue, the book in hand orange, each with its index (0..N-1 stored, N in hand: the
+numbering of ``Violation.books``). Every violation a ``Verdict`` names is marked in its colour
+(:data:`VIOLATION_COLOURS`): books in an overlapping pair, outside the shelf or upside down are
+outlined (upside down also crossed), a book above the floor gets a line down to the floor, and a
+book the stability test moved, turned or lost from the floor gets its final pose drawn as an
+outline (moved: the full outline; turned: an outline inset a little inside it, so a book that did
+both shows both). Without a placement the book in hand is drawn above the shelf, "in the hand".
+With ``key=True`` (the default, and so ``env.render()``'s images) a key under the shelf names the
+colours used.
 
 :class:`HumanWindow` shows frames in a pygame window (``render_mode="human"``; the ``human``
 extra). Headless machines can use ``SDL_VIDEODRIVER=dummy``.
@@ -14,7 +17,7 @@ extra). Headless machines can use ``SDL_VIDEODRIVER=dummy``.
 from __future__ import annotations
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from bookshelf_env.geometry import vertices
 from bookshelf_env.instance import Instance
@@ -25,15 +28,28 @@ _STORED = (120, 160, 220)
 _IN_HAND = (240, 160, 60)
 _OUTLINE = (30, 30, 30)
 
-# colour (RGB) of each violation kind a Verdict names; moved and turned books share the final-pose ring
+_TEXT = (20, 20, 20)
+BOOK_COLOURS: dict[str, tuple[int, int, int]] = {"stored": _STORED, "in_hand": _IN_HAND}  # RGB
+
+# colour (RGB) of each violation kind a Verdict names, each its own
 VIOLATION_COLOURS: dict[str, tuple[int, int, int]] = {
     "overlap": (220, 30, 30),
     "outside_shelf": (0, 150, 150),
     "not_on_floor": (0, 140, 0),
     "upside_down": (130, 70, 0),
     "moved_by_physics": (200, 0, 200),
-    "turned_by_physics": (200, 0, 200),
+    "turned_by_physics": (215, 165, 0),
     "fell_off_floor": (110, 0, 230),
+}
+# what each mark means, for the key
+VIOLATION_MARKS: dict[str, str] = {
+    "overlap": "overlap (the pair outlined)",
+    "outside_shelf": "outside the shelf (outlined)",
+    "not_on_floor": "above the floor (line to it)",
+    "upside_down": "upside down (crossed)",
+    "moved_by_physics": "moved by physics (ring: where it ends)",
+    "turned_by_physics": "turned by physics (inner ring: where it ends)",
+    "fell_off_floor": "fell off the floor (ring: where it ends)",
 }
 _OUTLINED = ("outside_shelf", "upside_down", "overlap")  # drawn in this order: the last one shows
 _FINAL_POSE = ("moved_by_physics", "turned_by_physics", "fell_off_floor")
@@ -44,6 +60,8 @@ def render_scene(
     placement: np.ndarray | None = None,
     verdict=None,
     scale: float = 3.0,
+    key: bool = True,
+    indices: bool = True,
 ) -> np.ndarray:
     """An RGB image (uint8, H × W × 3) of ``instance``, or of ``placement`` with ``verdict`` marks.
 
@@ -52,6 +70,9 @@ def render_scene(
         placement: (N+1, 3) poses to draw; None draws the stored books where they settled.
         verdict: a :class:`bookshelf_env.verify.Verdict` for ``placement``, to mark violations.
         scale: image pixels per px.
+        key: add a key under the shelf naming the colours in the picture (figures with a legend of
+            their own pass False).
+        indices: write each book's index on it.
     """
     shelf = instance.shelf
     margin, wall = 10.0, 6.0
@@ -120,8 +141,54 @@ def render_scene(
         for kind in _FINAL_POSE:
             for i in sorted({v.books[0] for v in violations if v.kind == kind}):
                 ring = to_image(final[i])
+                if kind == "turned_by_physics":  # inset, so it does not hide a moved ring on the same book
+                    c = final[i].mean(axis=0)
+                    ring = to_image(c + (final[i] - c) * 0.82)
                 draw.line([*ring, ring[0]], fill=VIOLATION_COLOURS[kind], width=max(1, int(scale * 0.8)))
+    if indices:
+        font = _font(max(9, round(7 * scale)))
+        for i in range(n + 1):
+            x, y = to_image(verts[i].mean(axis=0)[None])[0]
+            draw.text((x, y), str(i), fill=_TEXT, font=font, anchor="mm")
+    if key:
+        kinds = sorted({v.kind for v in violations}, key=list(VIOLATION_COLOURS).index)
+        image = _with_key(image, kinds, scale, n)
     return np.asarray(image, dtype=np.uint8)
+
+
+def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
+    try:
+        return ImageFont.load_default(size=size)  # Pillow >= 10.1 ships a scalable default font
+    except TypeError:  # an older Pillow: its fixed bitmap font
+        return ImageFont.load_default()
+
+
+def _with_key(image: Image.Image, kinds: list[str], scale: float, n_books: int) -> Image.Image:
+    """``image`` with a key below it: the books' colours and index, then each violation kind drawn."""
+    font = _font(max(9, round(3.6 * scale)))
+    entries = [
+        (_STORED, f"stored book (index 0-{n_books - 1})"),
+        (_IN_HAND, f"book in hand (index {n_books})"),
+    ]
+    entries += [(VIOLATION_COLOURS[k], VIOLATION_MARKS[k]) for k in kinds]
+    line = round(5.5 * scale)
+    width = image.width
+    # two entries a line while they fit, else one
+    per_line = 2 if max(font.getlength(t) for _, t in entries) + 2 * line < width / 2 - line else 1
+    lines = -(-len(entries) // per_line)
+    out = Image.new("RGB", (width, image.height + lines * line + line // 2), _BACKGROUND)
+    out.paste(image, (0, 0))
+    draw = ImageDraw.Draw(out)
+    for k, (colour, text) in enumerate(entries):
+        x = line // 2 + (k % per_line) * (width // per_line)
+        y = image.height + (k // per_line) * line + line // 4
+        box = (x, y + line // 6, x + line * 2 // 3, y + line * 5 // 6)
+        if k < 2:
+            draw.rectangle(box, fill=colour, outline=_OUTLINE)
+        else:
+            draw.rectangle(box, outline=colour, width=max(1, int(scale * 0.8)))
+        draw.text((x + line, y + line // 2), text, fill=_TEXT, font=font, anchor="lm")
+    return out
 
 
 class HumanWindow:
