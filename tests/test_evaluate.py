@@ -27,6 +27,7 @@ def test_a_tiny_sweep_writes_every_file_with_the_schema(tmp_path):
         "success_vs_data.png",
         "solve_times.png",
         "shelves_constructive.png",
+        "report.html",
     ):
         assert (out / name).exists(), name
     records = _records(out / "results.jsonl")
@@ -138,14 +139,19 @@ def test_env_v1_judges_with_v1s_verifier_as_new_records(tmp_path, capsys):
     assert exc.value.code == 2 and "--env must be one of ['v0', 'v1']" in capsys.readouterr().err
 
 
-def test_the_gap_column_counts_a_reference_runs_better_objectives(tmp_path, capsys):
+def test_the_gap_column_is_to_the_shipped_best_known_lowered_by_a_reference_run(tmp_path, capsys):
+    from bookplace.evaluation.reference import shipped_reference
+
+    shipped = shipped_reference(3).objectives
     base = ["--methods", "constructive", "--n-test", "3", "--pictures", "0"]
     evaluate.main([*base, "--out", str(tmp_path / "a")])
-    assert "avg gap to best known" in (tmp_path / "a" / "summary.md").read_text()
-    row = _summary_rows(tmp_path / "a")[0]
-    assert row["avg_gap"] == "0.00%"  # the only method is its own best known
-    # a reference run whose records are 1 % better on the same instances
+    assert "avg gap to shipped best known" in (tmp_path / "a" / "summary.md").read_text()
     records = _records(tmp_path / "a" / "results.jsonl")
+    ok = [r for r in records if r["verified_success"]]
+    row = _summary_rows(tmp_path / "a")[0]
+    expected = np.mean([report.objective_gap(r["objective"], shipped[r["seed"]]) for r in ok])
+    assert row["avg_gap"] == f"{expected:.2%}" and row["gap_reference"] == "shipped best known"
+    # a reference run whose records are 1 % better on the same instances lowers the best known
     ref = tmp_path / "ref"
     ref.mkdir()
     with open(ref / "results.jsonl", "w") as f:
@@ -157,12 +163,18 @@ def test_the_gap_column_counts_a_reference_runs_better_objectives(tmp_path, caps
                 + "\n"
             )
     evaluate.main([*base, "--out", str(tmp_path / "a"), "--summary-only", "--reference", str(ref)])
-    ok = [r for r in records if r["verified_success"]]
-    expected = np.mean([report.objective_gap(r["objective"], 1.01 * r["objective"]) for r in ok])
+    best = {r["seed"]: min(shipped[r["seed"]], 1.01 * r["objective"]) for r in ok}
+    expected = np.mean([report.objective_gap(r["objective"], best[r["seed"]]) for r in ok])
     assert _summary_rows(tmp_path / "a")[0]["avg_gap"] == f"{expected:.2%}"
+    assert "avg gap to shipped best known and --reference" in (tmp_path / "a" / "summary.md").read_text()
     with pytest.raises(SystemExit):
         evaluate.main([*base, "--out", str(tmp_path / "a"), "--summary-only", "--reference", str(tmp_path)])
     assert "no results.jsonl" in capsys.readouterr().err
+    # another test set (seeds from TEST_SEED_OFFSET + 400): no shipped reference, the run's own best
+    evaluate.main([*base, "--seed", "400", "--out", str(tmp_path / "b")])
+    row = _summary_rows(tmp_path / "b")[0]
+    assert row["avg_gap"] == "0.00%" and row["gap_reference"] == "best in this run"  # its own best known
+    assert "avg gap to best in this run" in (tmp_path / "b" / "summary.md").read_text()
 
 
 def test_label_best_trains_on_its_own_dataset_as_new_records(tmp_path):

@@ -84,5 +84,5 @@ def test_evaluate_at_n_writes_records_that_verify_and_the_dataset_agree_with(lab
             assert rec["verified_success"]
         elif rows["success"][rec["seed"]]:  # a training row: its own stored solution is the warm start
             assert rec["verified_success"], (n, rec["seed"])
-    assert "verified 95% CI" in (out / "summary.md").read_text()
+    assert "verified success [95% CI]" in (out / "summary.md").read_text()
     assert (out / "success_vs_data.pdf").exists() and (out / "success_vs_data.png").exists()

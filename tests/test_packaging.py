@@ -37,6 +37,7 @@ def test_the_wheel_installs_exactly_the_four_import_names_and_the_commands(tmp_p
     }
     assert names == {"bookplace", "bookshelf_env", "solvers", "learners"}
     assert not (target / "policies").exists()
+    assert (target / "bookplace" / "evaluation" / "data" / "best_known_n3.json").exists()  # package data
     assert {"bookplace-evaluate", "bookplace-train"} <= {p.name for p in (target / "bin").iterdir()}
     probe = (
         "import importlib.util as u; print(u.find_spec('policies') is None, u.find_spec('bookplace').origin)"

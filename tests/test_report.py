@@ -70,7 +70,7 @@ def test_the_summary_has_a_wilson_ci_beside_every_success_rate(tmp_path):
     lo, hi = report.wilson_interval(2, 3)
     assert rows[0]["verified_ci95"] == f"[{lo:.1%}, {hi:.1%}]"
     assert rows[0]["solver_ci95"] == f"[{report.wilson_interval(3, 3)[0]:.1%}, 100.0%]"
-    assert "verified 95% CI" in table and "avg time [ms]" in table
+    assert "verified success [95% CI]" in table and "avg / max time [ms]" in table
     with open(tmp_path / "summary.csv") as f:
         got = list(csv.DictReader(f))
     assert {"verified_ci95", "solver_ci95", "any_candidate_ci95", "avg_time_ms"} <= set(got[0])

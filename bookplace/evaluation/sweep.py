@@ -29,6 +29,7 @@ from bookplace.evaluation.identity import (
     identity_inputs,
 )
 from bookplace.evaluation.records import InputError, load_done, record, record_key, reference_objectives
+from bookplace.evaluation.report import write_report
 from bookplace.evaluation.tables import summarise, write_summary
 from bookplace.evaluation.testset import test_set
 from bookplace.evaluation.training import artifact_meta, trained_learner, training_data
@@ -253,11 +254,15 @@ def evaluate(args: EvalConfig) -> list[dict]:
     else:
         records = run(args)
     rows = summarise(records, args.n_books, reference_objectives(args.reference, records))
-    table = write_summary(rows, args.out, summary_header(args.model, args.env))
+    table = write_summary(rows, args.out, summary_header(args.model, args.env), args.n_books)
     write_plots(records, args.out, args.n_books, args.pictures)
     fidelity = write_fidelity(records, args.out, args.n_books, args.readme)
+    write_report(records, rows, args.out, args, args.pictures)
     print(table)
     if fidelity:
         print("\n" + fidelity)
-    print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and the figures (PNG and PDF)")
+    print(
+        f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv, the figures (PNG and PDF) and "
+        "report.html (all of it on one page, opens offline)"
+    )
     return records

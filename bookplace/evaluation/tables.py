@@ -5,9 +5,15 @@ n = 20 test instances an interval spans about ±20 points, with n = 400 about ±
 figures (:mod:`bookplace.policies.paper`, its solver's *claim*, N = 3 only) sit beside ours. Times
 are milliseconds (online wall clock). The figures are :mod:`bookplace.evaluation.figures`'.
 
+The gap column is to a best known that does not depend on which methods share the run: on a
+standard test set the shipped reference (:mod:`bookplace.evaluation.reference`), else the best in
+the run itself; the column's name says which. ``summary.md`` holds the compact table
+(:data:`COMPACT_FIELDS`: the paper's columns and ours that matter), ``summary.csv`` every column.
+
 A record is a ``results.jsonl`` line (:func:`bookplace.evaluation.records.record`); only its
 ``method``, ``data_size``, ``seed``, ``verified_success``, ``solver_success``, ``solve_time_s`` and,
-for averages, ``objective``, ``cost`` and ``trials`` are read.
+for averages, ``objective``, ``cost`` and ``trials`` are read (and ``n_books``, ``theta`` and
+``env`` to match the shipped reference).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from bookplace.evaluation.reference import shipped_reference
 from bookplace.policies.registry import available_policies, policy_spec
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
@@ -111,6 +118,7 @@ SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
     ("avg_objective", "avg obj [px²]"),
     ("avg_cost", "avg cost [px²]"),
     ("avg_gap", "avg gap to best known"),
+    ("gap_reference", "gap reference"),
     ("avg_trials", "avg trials"),
     ("solver", "solver"),
     ("paper_success", "paper: success"),
@@ -120,6 +128,25 @@ SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
     ("paper_avg_trials", "trials"),
 )
 SUMMARY_COLUMNS = [c for c, _ in SUMMARY_FIELDS]
+
+# summary.md's compact table: (header, the csv columns shown in the cell, joined by " / ")
+COMPACT_FIELDS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("method", ("method",)),
+    ("data", ("data_size",)),
+    ("n", ("n",)),
+    ("verified success [95% CI]", ("verified_success", "verified_ci95")),
+    ("claimed (paper's rule)", ("any_candidate_claimed",)),
+    ("avg / max time [ms]", ("avg_time_ms", "max_time_ms")),
+    ("avg obj [px²]", ("avg_objective",)),
+    ("avg gap", ("avg_gap",)),  # the header names the reference (gap_header)
+    ("trials", ("avg_trials",)),
+    ("fallback", ("fallback_used",)),
+    ("paper: success", ("paper_success",)),
+    ("paper: avg / max time", ("paper_avg_time", "paper_max_time")),
+    ("paper: avg obj", ("paper_avg_objective",)),
+    ("paper: trials", ("paper_avg_trials",)),
+)
+SHIPPED, IN_RUN = "shipped best known", "best in this run"
 
 
 def _order(method: str, order: list[str]) -> tuple[int, str]:
@@ -160,13 +187,39 @@ def objective_gap(objective: float, best: float) -> float:
     return (objective - best) / max(abs(best), 1e-9)
 
 
+def gap_reference(
+    records: list[dict], n_books: int = 3, reference: Mapping[int, float] | None = None, shipped: bool = True
+) -> tuple[dict[tuple[int, int], float], str]:
+    """(best known per (N, seed), what it is). When the package ships a reference of N that covers
+    every record (:meth:`~bookplace.evaluation.reference.BestKnownReference.covers`) and ``shipped``,
+    it is that reference (lowered where ``reference``, the --reference runs, found better): the same
+    whatever methods share the run. Otherwise :func:`best_known` of ``records`` and ``reference``."""
+    ref = shipped_reference(n_books) if shipped else None
+    extra = " and --reference" if reference else ""
+    if ref is not None and ref.covers(records):
+        best = {(n_books, s): f for s, f in ref.objectives.items()}
+        for seed, f in (reference or {}).items():
+            if np.isfinite(f):
+                key = (n_books, int(seed))
+                best[key] = min(best.get(key, np.inf), float(f))
+        return best, SHIPPED + extra
+    return best_known(records, reference, n_books), IN_RUN + extra
+
+
+def gap_header(rows: list[dict]) -> str:
+    """The gap column's name, saying what the best known is."""
+    what = rows[0]["gap_reference"] if rows else IN_RUN
+    return f"avg gap to {what}"
+
+
 def summarise(
-    records: list[dict], n_books: int = 3, reference: Mapping[int, float] | None = None
+    records: list[dict], n_books: int = 3, reference: Mapping[int, float] | None = None, shipped: bool = True
 ) -> list[dict]:
     """One row per (method, data size). Times, objective, gap and trials are over verified successes;
-    the gap is to :func:`best_known` of all ``records`` and ``reference``."""
+    the gap is to :func:`gap_reference` (the shipped reference on a standard test set, else the
+    best known of all ``records`` and ``reference``)."""
     order = available_policies()
-    best = best_known(records, reference, n_books)
+    best, what = gap_reference(records, n_books, reference, shipped)
     rows = []
     for method, size, recs in method_groups(records):
         ok = [r for r in recs if r["verified_success"]]
@@ -202,6 +255,7 @@ def summarise(
                 "avg_gap": stat(
                     [objective_gap(r["objective"], best[_seed_key(r, n_books)]) for r in ok], np.mean, ".2%"
                 ),
+                "gap_reference": what,
                 "avg_trials": stat([r["trials"] for r in ok], np.mean, ".2f"),
                 "solver": recs[0].get("solver", ""),
                 "paper_success": paper[0],
@@ -214,26 +268,59 @@ def summarise(
     return rows
 
 
-def markdown_table(rows: list[dict]) -> str:
-    """The summary rows as a markdown table."""
-    lines = ["| " + " | ".join(h for _, h in SUMMARY_FIELDS) + " |", "|" + "---|" * len(SUMMARY_FIELDS)]
-    lines += ["| " + " | ".join(str(r[c]) for c in SUMMARY_COLUMNS) + " |" for r in rows]
+def _cell(row: dict, columns: tuple[str, ...]) -> str:
+    values = [str(row[c]) for c in columns]
+    shown = [v for v in values if v not in ("", "/")]
+    if not shown:
+        return "/" if any(v == "/" for v in values) else ""
+    return " ".join(values) if columns[-1].endswith("ci95") else " / ".join(values)
+
+
+def markdown_table(rows: list[dict], full: bool = False) -> str:
+    """The summary rows as a markdown table: the compact one (:data:`COMPACT_FIELDS`), or with
+    ``full`` every column of summary.csv."""
+    if full:
+        heads = [h for _, h in SUMMARY_FIELDS]
+        cells = [[str(r[c]) for c in SUMMARY_COLUMNS] for r in rows]
+    else:
+        heads = [gap_header(rows) if h == "avg gap" else h for h, _ in COMPACT_FIELDS]
+        cells = [[_cell(r, cols) for _, cols in COMPACT_FIELDS] for r in rows]
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    lines += ["| " + " | ".join(c) + " |" for c in cells]
     return "\n".join(lines)
 
 
-def write_summary(rows: list[dict], out: Path, header: str = "") -> str:
-    """``summary.csv`` and ``summary.md`` (``header`` above the table) in ``out``; returns the table."""
+def summary_notes(rows: list[dict], n_books: int = 3) -> str:
+    """The paragraph under summary.md's header: units, what is averaged, the CIs, the gap's reference."""
+    what = rows[0]["gap_reference"] if rows else IN_RUN
+    if what.startswith(SHIPPED):
+        ref = shipped_reference(n_books)
+        gap = (
+            f"the gap is to the shipped best known of each instance ({ref.label if ref else 'shipped'}), "
+            "the same whatever methods share the run (a negative gap: better than it)"
+        )
+    else:
+        gap = (
+            "the gap is to the best verified objective in this run (these are not the standard test "
+            "instances the package ships a best known for), so it depends on the methods run together"
+        )
+    return (
+        "Times in ms (online wall clock); time, objective (px², constant dropped), gap and trials are "
+        "averaged over verified successes; success is judged by `verify`; the 95 % CIs are Wilson "
+        f"score intervals over the n test instances; {gap}. The paper's columns are its solver's claim "
+        "(Table I, N = 3). Every column (medians, p99, both claims with their CIs, cost) is in "
+        "summary.csv.\n\n"
+    )
+
+
+def write_summary(rows: list[dict], out: Path, header: str = "", n_books: int = 3) -> str:
+    """``summary.csv`` (every column) and ``summary.md`` (``header`` above the compact table) in
+    ``out``; returns the compact table."""
     out = Path(out)
     with open(out / "summary.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, SUMMARY_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
     table = markdown_table(rows)
-    notes = (
-        "Times in ms (online wall clock); time, objective (px², constant dropped) and trials are "
-        "averaged over verified successes; success is judged by `verify`; the 95 % CIs are Wilson "
-        "score intervals over the n test instances. The paper's columns are its solver's claim "
-        "(Table I, N = 3).\n\n"
-    )
-    (out / "summary.md").write_text(header + notes + table + "\n")
+    (out / "summary.md").write_text(header + summary_notes(rows, n_books) + table + "\n")
     return table
