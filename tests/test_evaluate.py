@@ -177,6 +177,21 @@ def test_the_gap_column_is_to_the_shipped_best_known_lowered_by_a_reference_run(
     assert "avg gap to best in this run" in (tmp_path / "b" / "summary.md").read_text()
 
 
+def test_a_bare_run_says_what_it_would_run_and_asks_for_methods(tmp_path, capsys):
+    from bookplace.policies.registry import available_policies
+
+    out = tmp_path / "bare"
+    with pytest.raises(SystemExit) as exc:
+        evaluate.main(["--out", str(out), "--data-dir", str(tmp_path / "data")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and not out.exists()  # nothing ran
+    assert f"{len(available_policies())} methods" in err and "400 test instances" in err
+    assert "solves, roughly" in err and "plus labelling about" in err  # no training data cached there
+    assert "--methods all" in err and "--quick" in err
+    assert evaluate.parse_args(["--methods", "all"]).methods == tuple(available_policies())
+    assert evaluate.parse_args(["--quick"]).methods  # not bare: the quick methods
+
+
 def test_label_best_trains_on_its_own_dataset_as_new_records(tmp_path):
     from learners.dataset import load
 

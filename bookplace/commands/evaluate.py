@@ -13,14 +13,80 @@ USAGE = """Benchmark sweep: methods × training sizes × a fixed seeded test set
 
     python evaluate.py --quick --out runs/quick          # a few minutes on 2 cores
     python evaluate.py --methods knn_exact knn_mpcc --out runs/full   # 400 test instances
+    python evaluate.py --methods all --out runs/all      # every registered method (many hours)
     python evaluate.py --methods knn_mpcc --learner-path runs/learners/knn_n3   # a trained artifact
     python evaluate.py --fidelity --jobs 2 --out runs/fidelity --readme README.md   # Table I, row by row
 
 Writes into --out: results.jsonl (one record per method, data size and instance; a rerun resumes
 where it stopped), summary.md and summary.csv (success as judged by the project's verifier with its
 Wilson 95 % interval, beside the solver's own claim, times in ms, objective, trials, and the paper's
-numbers), and figures as PNG and PDF. The methods are bookplace.available_policies().
+numbers), figures as PNG and PDF, and report.html (all of it on one page that opens offline). The
+methods are bookplace.available_policies(). Without --methods (or --quick, --fidelity,
+--summary-only) it prints what every method would cost and asks for them: exit code 2.
 """
+
+# Rough mean wall clock per solve [s], every attempt counted, on 2 shared cores at load 4-6
+# (2026-12-20: runs of the quick methods and of the best-known reference on the 400 test instances,
+# at data size 1000; the rest from BENCHMARKS.md's tables). Only for the estimate a bare run prints.
+ROUGH_SOLVE_S: dict[str, float] = {
+    "constructive": 0.002, "mpcc_zero": 0.5, "mpcc_manual": 0.15, "mpcc_constructive": 0.04, "admm": 0.6,
+    "admm_strict": 0.6, "admm_finish": 0.7, "best_of_starts": 0.3, "bonmin": 7.0, "miqp_full": 20.0,
+    "knn_mpcc": 0.2, "knn_mpcc_verified": 0.25, "knn_mpcc_fast": 0.1, "knn_miqp": 0.05,
+    "knn_miqp_verified": 0.08, "knn_miqp_polish": 0.13, "bc_mpcc": 0.5, "bc_direct": 0.01, "coco_miqp": 0.06,
+    "coco_miqp_verified": 0.08, "coco_miqp_small": 0.05, "knn_exact": 0.02, "knn_exact_cheapest": 0.07,
+    "knn_miqp_exact": 0.06, "coco_miqp_exact": 0.06, "miqp_full_exact": 20.0,
+}  # fmt: skip
+UNKNOWN_SOLVE_S = 1.0  # a method registered since (a plugin)
+LABEL_ROW_S = 0.7  # s per MPCC training row (train.py generate: 1.4 rows/s on one core, 2026-12-20)
+SOLVED_FRACTION = 0.62  # of MPCC label rows, solved (1090 of 1750): a data size counts solved rows
+
+
+class BareRun(ValueError):
+    """evaluate.py without --methods: what it would run and roughly how long, and what to pass."""
+
+
+def _hours(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h" if seconds >= 3600 else f"{seconds / 60:.0f} min"
+
+
+def plan(config: EvalConfig) -> str:
+    """What ``config`` runs and a rough time for it (from :data:`ROUGH_SOLVE_S`), in a few lines."""
+    from bookplace.evaluation.training import training_dir
+    from bookplace.policies.registry import available_policies, policy_spec
+
+    methods = config.methods or tuple(available_policies())
+    solves, seconds, learned = 0, 0.0, 0
+    for m in methods:
+        sizes = len(config.sizes) if policy_spec(m).needs_data else 1
+        learned += policy_spec(m).needs_data
+        solves += sizes * config.n_test
+        seconds += sizes * config.n_test * ROUGH_SOLVE_S.get(m, UNKNOWN_SOLVE_S)
+    text = (
+        f"{len(methods)} methods ({learned} of them at data sizes {' '.join(map(str, config.sizes))}) on "
+        f"{config.n_test} test instances: {solves} solves, roughly {_hours(seconds / config.jobs)} on "
+        f"{config.jobs} process(es) at the per-solve times measured on 2 shared cores"
+    )
+    if learned:
+        from learners.dataset import load
+
+        try:
+            have = len(load(training_dir(config), allow_partial=True).solved(None).theta)
+        except (OSError, ValueError):
+            have = 0
+        need = max(config.sizes)
+        if have < need:
+            rows = (need - have) / SOLVED_FRACTION
+            labelling = _hours(rows * LABEL_ROW_S / config.jobs)
+            text += (
+                f", plus labelling about {rows:.0f} training rows ({labelling}: "
+                f"{training_dir(config)} holds {have} solved) and fitting the learners (CoCo: minutes a size)"
+            )
+    return text
+
+
+def _bare(values: dict) -> bool:
+    given = ("methods", "quick", "fidelity", "summary_only", "learner_path")  # learner_path: its own message
+    return not any(values[k] for k in given)
 
 
 def parse_args(argv: list[str] | None = None) -> EvalConfig:
@@ -28,6 +94,18 @@ def parse_args(argv: list[str] | None = None) -> EvalConfig:
     parser = argparse.ArgumentParser(description=USAGE, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_dataclass_arguments(parser, EvalConfig)
     values = dataclass_values(parser.parse_args(argv), EvalConfig)
+    if values["methods"] == ("all",):
+        from bookplace.policies.registry import available_policies
+
+        values["methods"] = tuple(available_policies())
+    elif _bare(values):
+        raise BareRun(
+            "no --methods given: a bare run would evaluate every registered method, "
+            + plan(EvalConfig(**values))
+            + ". Choose some (--methods knn_exact knn_mpcc; the list: python -c 'import bookplace; "
+            "print(bookplace.available_policies())'), or --methods all for that run, --quick (8 methods, "
+            "20 instances, 100 training rows: a few minutes) or --fidelity"
+        )
     if values["fidelity"]:
         from bookplace.evaluation.fidelity import fidelity_methods
 

@@ -31,7 +31,11 @@ class EvalConfig:
 
     out: Path = field(default=Path("runs/eval"), metadata={"help": "output folder (results.jsonl resumes)"})
     methods: tuple[str, ...] = field(
-        default=(), metadata={"help": "policy ids (see bookplace.available_policies()); empty: all"}
+        default=(),
+        metadata={
+            "help": "policy ids (see bookplace.available_policies()), or all; evaluate.py without it "
+            "prints what every method would cost and exits 2 (EvalConfig's empty: all)"
+        },
     )
     sizes: tuple[int, ...] = field(
         default=(100, 500, 1000),
