@@ -39,3 +39,39 @@ def test_the_ray_backend_without_ray_is_a_message_not_a_traceback(tmp_path, caps
             str(tmp_path / "d")]  # fmt: skip
     assert train.main(argv) == 2
     assert "pip install 'bookplace[cluster]'" in capsys.readouterr().err
+
+
+def test_fit_names_its_default_out_by_learner_kind_and_n_and_bc_fits_the_methods_ensemble(
+    tmp_path, monkeypatch, capsys
+):
+    """Without --out a knn fit and a bc fit land in their own folders (a bc fit no longer overwrites
+    the knn artifact), and the bc artifact is the 3-member ensemble bc_mpcc and bc_direct use."""
+    from bookplace import learner_artifact
+
+    pytest.importorskip("torch")
+    import dataclasses
+
+    from learners import bc as bc_module
+
+    real = bc_module.BCProposer.__init__
+
+    def small(self, config=None):  # a few epochs of a small network: this test is about names and members
+        real(self, dataclasses.replace(config or bc_module.BCConfig(), epochs=2, hidden=(8,)))
+
+    monkeypatch.setattr(bc_module.BCProposer, "__init__", small)
+    monkeypatch.chdir(tmp_path)
+    assert train.main(["generate", "--n", "4", "--n-books", "2", "--shard-size", "2", "--jobs", "1",
+                       "--no-progress", "--out", "data"]) == 0  # fmt: skip
+    assert train.main(["fit", "--learner", "knn", "--data", "data"]) == 0
+    assert train.main(["fit", "--learner", "knn", "--target", "binaries", "--data", "data"]) == 0
+    assert train.main(["fit", "--learner", "bc", "--data", "data"]) == 0
+    assert "bc (3-member ensemble)" in capsys.readouterr().out
+    learners = tmp_path / "runs" / "learners"
+    assert sorted(p.name for p in learners.iterdir()) == ["bc_n2", "knn_binaries_n2", "knn_n2"]
+    assert learner_artifact("knn_mpcc", learners / "knn_n2", n_books=2).config.target == "x"
+    assert learner_artifact("knn_miqp", learners / "knn_binaries_n2", n_books=2).config.target == "binaries"
+    bc = learner_artifact("bc_mpcc", learners / "bc_n2", n_books=2)
+    assert bc.config.ensemble == 3 == learner_artifact("bc_mpcc", learners / "bc_n2", 2).config.ensemble
+    from bookplace.policies.registry import make_learner
+
+    assert make_learner("bc_mpcc").config.ensemble == bc.config.ensemble  # the method's own

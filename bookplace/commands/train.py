@@ -24,7 +24,8 @@ USAGE = """Offline data generation and learner training from the command line (C
     python train.py generate --n 1000 --label best --out runs/data/n3_best # best of several starts
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray --ray-address auto  # ray start
-    python train.py fit --learner knn --data runs/data/n3_mpcc --out runs/learners/knn_n3
+    python train.py fit --learner knn --data runs/data/n3_mpcc            # -> runs/learners/knn_n3
+    python train.py fit --learner bc --data runs/data/n3_mpcc             # -> runs/learners/bc_n3 (3 members)
     python train.py fit --learner coco --data runs/data/n3_mpcc --size 1000 --out runs/learners/coco_1000
     python train.py export-minari --data runs/data/n3_mpcc --dataset-id bookplace/n3-mpcc-v0
     python train.py export-minari --method mpcc_constructive --n 200 --dataset-id bookplace/n3-cmpcc-v0
@@ -73,15 +74,24 @@ class FitArgs:
 
     learner: str = field(default="knn", metadata={"help": "knn, coco or bc"})
     data: str = field(default="runs/data/n3_mpcc", metadata={"help": "a dataset made by train.py generate"})
-    out: str = field(
-        default="runs/learners/knn_n3",
-        metadata={"help": "artifact folder (meta.json, arrays.npz); evaluate.py --learner-path reads it"},
+    out: str | None = field(
+        default=None,
+        metadata={
+            "help": "artifact folder (meta.json, arrays.npz); evaluate.py --learner-path reads it. Default: "
+            "runs/learners/<learner>_n<N> (knn --target binaries: knn_binaries_n<N>), N the dataset's"
+        },
     )
     size: int | None = field(default=None, metadata={"help": "use the first SIZE solved rows (None: all)"})
     target: str = field(
         default="x", metadata={"help": "knn only: x (MPCC warm starts) or binaries (pinned QP)"}
     )
     seed: int = field(default=0, metadata={"help": "training seed (coco, bc)"})
+    ensemble: int = field(
+        default=3,
+        metadata={
+            "help": "bc only: independently seeded members (3: what the bc_mpcc and bc_direct methods fit)"
+        },
+    )
     epochs_this_call: int | None = field(
         default=None,
         metadata={
@@ -103,6 +113,15 @@ class FitArgs:
             raise ValueError(f"--size must be >= 1, got {self.size}")
         if self.target not in ("x", "binaries"):
             raise ValueError(f"--target must be x or binaries, got {self.target!r}")
+        if self.ensemble < 1:
+            raise ValueError(f"--ensemble must be >= 1, got {self.ensemble}")
+
+    def out_dir(self, n_books: int) -> Path:
+        """``--out``, or the default named by the learner kind (and knn's target) and N."""
+        if self.out is not None:
+            return Path(self.out)
+        kind = "knn_binaries" if self.learner == "knn" and self.target == "binaries" else self.learner
+        return Path("runs/learners") / f"{kind}_n{n_books}"
 
 
 @dataclass(frozen=True)
@@ -183,9 +202,11 @@ def fit(args: FitArgs) -> Path:
     """Fit a learner on the solved rows of a dataset and save it; returns the artifact folder."""
     from learners.dataset import load
 
-    if args.epochs_this_call == 0 and not (Path(args.out) / "checkpoint.pt").exists():
-        raise ValueError(f"--epochs-this-call 0 saves a checkpoint, and {args.out} holds none")
-    train = load(args.data, allow_partial=True).solved(args.size)
+    data = load(args.data, allow_partial=True)
+    out = args.out_dir(int(data.meta["spec"]["n_books"]))
+    if args.epochs_this_call == 0 and not (out / "checkpoint.pt").exists():
+        raise ValueError(f"--epochs-this-call 0 saves a checkpoint, and {out} holds none")
+    train = data.solved(args.size)
     rows = len(train.theta)
     if args.size is not None and rows < args.size:
         raise ValueError(f"{args.data} has {rows} solved rows, fewer than --size {args.size}")
@@ -198,13 +219,12 @@ def fit(args: FitArgs) -> Path:
         from learners.coco import CoCoConfig, CoCoProposer
 
         learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit_to(
-            args.out, train, progress=True, stop_after=args.epochs_this_call
+            out, train, progress=True, stop_after=args.epochs_this_call
         )
     else:
         from learners.bc import BCConfig, BCProposer
 
-        learner = BCProposer(BCConfig(seed=args.seed)).fit(train)
-    out = Path(args.out)
+        learner = BCProposer(BCConfig(seed=args.seed, ensemble=args.ensemble)).fit(train)
     if args.learner != "coco":  # fit_to saved it already
         learner.save(out)
     (out / "fit_args.json").write_text(
@@ -213,7 +233,8 @@ def fit(args: FitArgs) -> Path:
             indent=2,
         )
     )
-    print(f"fitted {args.learner} on {rows} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
+    what = f"bc ({args.ensemble}-member ensemble)" if args.learner == "bc" else args.learner
+    print(f"fitted {what} on {rows} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
     if not getattr(learner, "finished_", True):
         print(
             f"unfinished: epochs trained so far {len(learner.history_)} (the artifact is the best of them); "
