@@ -5,26 +5,36 @@ after the step, the same vector), one action (the placement, scaled to [-1, 1] a
 it), one reward, ``terminations=[True]`` and the reset seed. Success is in the reward: a placement
 the verifier accepts earns ``-disturbance ≥ -1``, a failed one ``FAILURE_REWARD = -2``.
 
-The verdict is in ``infos`` (two entries per key, as the observations: the reset's, then the
-step's; the reset entry is False, NaN, "" or 0):
+The verdict and what the solver said are in ``infos`` (two entries per key, as the observations:
+the reset's, then the step's; the reset entry is False, NaN, "", 0 or -1, and the seed):
 
 * ``success`` (bool): the verifier accepted the placement;
 * ``cost`` (float, px²): the stored books' squared displacement, the verdict's ``cost`` (NaN for a
   non-finite action, which is not judged);
+* ``objective`` (float, px²): the verdict's model objective (constant dropped), as results.jsonl's;
 * ``violations`` (bytes, UTF-8): the verdict's violations, e.g. ``b"overlap[0, 3]=2.1;
   not_on_floor[3]=5"``, empty on success;
 * ``violation_amount`` (a dict of float per kind in :data:`VIOLATION_KINDS`): each kind's
-  summed amount (px, rad, cos θ or falls, as ``bookshelf_env.Violation``), 0 where absent.
+  summed amount (px, rad, cos θ or falls, as ``bookshelf_env.Violation``), 0 where absent;
+* ``solver_claimed`` (bool), ``solver_status`` (bytes, UTF-8), ``solver_objective`` (float, px²),
+  ``solve_time_s`` (float, s, the query's wall clock) and ``fallback_stage`` (int: 0 a candidate
+  answered, k > 0 the k-th last-resort stage, -1 not recorded): the solver's side
+  (:class:`SolveInfo`; NaN, "" and -1 for an actor that is not a solver);
+* ``seed`` (int): the episode's reset seed, also in Minari's own episode metadata
+  (``dataset.storage.get_episode_metadata([i])``'s ``seed``, what :func:`episode_seeds` reads).
 
-:func:`episode_verdicts` reads them back as plain Python values.
+:func:`episode_verdicts` reads them back as plain Python values. The dataset's metadata strings
+(``algorithm_name``, ``description``, ``code_permalink``: the package version and commit) are
+strings; ``author`` is ``{"bookplace"}``, because Minari's schema keeps authors as a set (it
+asserts so on update and turns the stored list into a set on load).
 
 Two sources:
 
 * :func:`export_dataset`: the stored labels of a ``train.py generate`` directory, replayed in the
   env without solving again. The env rebuilds each instance from its seed, and the export checks
   that its Θ equals the stored one.
-* :func:`export_rollouts`: any actor ``act(obs, instance) -> action``, e.g. a ``SolverPolicy``
-  through :func:`policy_actor`, run on the seeds given.
+* :func:`export_rollouts`: any actor ``act(obs, instance) -> action`` or ``-> (action, SolveInfo)``,
+  e.g. a ``SolverPolicy`` through :func:`policy_actor`, run on the seeds given.
 
 Minari is optional: ``pip install 'bookplace[minari]'``. Its ``[create]`` extra (JAX) is not
 needed. Datasets go to ``data_path`` (default: Minari's own, ``$MINARI_DATASETS_PATH`` or
@@ -34,15 +44,48 @@ needed. Datasets go to ``data_path`` (default: Minari's own, ``$MINARI_DATASETS_
 from __future__ import annotations
 
 import contextlib
+import math
 import os
+import subprocess
 import warnings
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-Actor = Callable[[np.ndarray, Any], np.ndarray]  # (Θ as observed, Instance) -> action
+# (Θ as observed, Instance) -> action, or (action, SolveInfo)
+Actor = Callable[[np.ndarray, Any], "np.ndarray | tuple[np.ndarray, SolveInfo]"]
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """What the solver said about an episode's action (the infos' solver side)."""
+
+    claimed: bool = False  # the solver's own claim of success (SolveResult.found)
+    status: str = ""  # its status text
+    objective: float = math.nan  # px², the solver's model objective (NaN: none)
+    solve_time_s: float = math.nan  # s, the query's wall clock
+    fallback_stage: int = -1  # 0: a candidate answered; k > 0: the k-th last-resort stage; -1: not recorded
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.status, str):
+            raise ValueError(f"SolveInfo.status must be a str, got {self.status!r}")
+        if not isinstance(self.fallback_stage, int) or self.fallback_stage < -1:
+            raise ValueError(f"SolveInfo.fallback_stage must be an int >= -1, got {self.fallback_stage!r}")
+
+    @classmethod
+    def of(cls, result: Any) -> SolveInfo:
+        """From a ``solvers.result.SolveResult``."""
+        return cls(
+            claimed=bool(result.found),
+            status=str(result.status),
+            objective=math.nan if result.objective is None else float(result.objective),
+            solve_time_s=float(result.wall_time),
+            fallback_stage=int(result.extras.get("fallback_stage", 0)),
+        )
+
 
 # the kinds a bookshelf_env.Violation can have (its docstring), one infos["violation_amount"] entry each
 VIOLATION_KINDS = (
@@ -56,8 +99,9 @@ VIOLATION_KINDS = (
 )
 
 
-def step_infos(info: dict[str, Any]) -> dict[str, Any]:
-    """An episode's ``infos`` from the env's step ``info``: the reset entry, then the verdict's."""
+def step_infos(info: dict[str, Any], solve: SolveInfo | None = None, seed: int = -1) -> dict[str, Any]:
+    """An episode's ``infos`` from the env's step ``info``, what the solver said (``solve``; None:
+    not a solver) and the reset ``seed``: the reset entry, then the step's."""
     verdict = info.get("verdict")
     amounts = dict.fromkeys(VIOLATION_KINDS, 0.0)
     text = ""
@@ -71,21 +115,36 @@ def step_infos(info: dict[str, Any]) -> dict[str, Any]:
         text = "; ".join(str(v) for v in verdict.violations)
     elif "invalid_action" in info:
         text = f"invalid_action: {info['invalid_action']}"
+    solve = solve or SolveInfo()
     return {
         "success": np.array([False, bool(info.get("success", False))]),
         "cost": np.array([np.nan, np.nan if verdict is None else float(verdict.cost)]),
+        "objective": np.array([np.nan, np.nan if verdict is None else float(verdict.objective)]),
         "violations": ["", text],  # a list of str: Minari stores it as UTF-8 strings
         "violation_amount": {k: np.array([0.0, a]) for k, a in amounts.items()},
+        "solver_claimed": np.array([False, solve.claimed]),
+        "solver_status": ["", solve.status],
+        "solver_objective": np.array([np.nan, solve.objective]),
+        "solve_time_s": np.array([np.nan, solve.solve_time_s]),
+        "fallback_stage": np.array([-1, solve.fallback_stage], dtype=np.int64),
+        "seed": np.array([seed, seed], dtype=np.int64),
     }
 
 
+def _text(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
 def episode_verdicts(dataset: Any) -> list[dict[str, Any]]:
-    """Per episode of a ``MinariDataset``, the step's verdict from its ``infos``:
-    ``{"success": bool, "cost": float, "violations": str, "violation_amount": {kind: float}}``.
+    """Per episode of a ``MinariDataset``, the step's entry of every ``infos`` key as plain values:
+    ``success``, ``cost``, ``objective``, ``violations`` (str), ``violation_amount`` ({kind: float}),
+    ``solver_claimed``, ``solver_status`` (str), ``solver_objective``, ``solve_time_s``,
+    ``fallback_stage`` and ``seed`` (None for a key an older export did not write).
 
     Raises:
         ValueError: an episode has no verdict in its infos (exported before infos carried one).
     """
+    floats = ("cost", "objective", "solver_objective", "solve_time_s")
     out = []
     for ep in dataset.iterate_episodes():
         infos = ep.infos or {}
@@ -93,15 +152,18 @@ def episode_verdicts(dataset: Any) -> list[dict[str, Any]]:
             raise ValueError(
                 f"episode {ep.id} has no verdict in its infos (keys {sorted(infos)}): export it again"
             )
-        text = infos["violations"][-1]
-        out.append(
-            {
-                "success": bool(infos["success"][-1]),
-                "cost": float(infos["cost"][-1]),
-                "violations": text.decode() if isinstance(text, bytes) else str(text),
-                "violation_amount": {k: float(v[-1]) for k, v in infos["violation_amount"].items()},
-            }
-        )
+        got: dict[str, Any] = {k: float(infos[k][-1]) if k in infos else None for k in floats}
+        for key, kind in (
+            ("success", bool),
+            ("solver_claimed", bool),
+            ("fallback_stage", int),
+            ("seed", int),
+        ):
+            got[key] = kind(infos[key][-1]) if key in infos else None
+        for key in ("violations", "solver_status"):
+            got[key] = _text(infos[key][-1]) if key in infos else None
+        got["violation_amount"] = {k: float(v[-1]) for k, v in infos["violation_amount"].items()}
+        out.append(got)
     return out
 
 
@@ -149,11 +211,17 @@ def _check_id(dataset_id: str) -> Any:
 
 def policy_actor(policy: Any) -> Actor:
     """An actor from anything with ``solve(instance) -> SolveResult`` (a ``SolverPolicy``, an
-    evaluate.py method's solver) or with an SB3-style ``predict(obs)``."""
+    evaluate.py method's solver; the infos then carry its claim, status, objective, time and
+    fallback stage) or with an SB3-style ``predict(obs)``."""
     from solvers.result import result_action
 
     if callable(getattr(policy, "solve", None)):
-        return lambda obs, instance: result_action(policy.solve(instance), instance)
+
+        def act(obs: np.ndarray, instance: Any) -> tuple[np.ndarray, SolveInfo]:
+            result = policy.solve(instance)
+            return result_action(result, instance), SolveInfo.of(result)
+
+        return act
     if callable(getattr(policy, "predict", None)):
         return lambda obs, instance: policy.predict(obs, deterministic=True)[0]
     raise TypeError(f"policy must have solve(instance) or predict(obs), got {type(policy).__name__}")
@@ -208,7 +276,11 @@ def export_rollouts(
             bar = tqdm(seeds, desc=f"export {dataset_id}", unit="ep", disable=not progress)
             for i, seed in enumerate(bar):
                 obs, info = env.reset(seed=seed)
-                action = np.asarray(act(obs, info["instance"]), dtype=np.float32)
+                answer = act(obs, info["instance"])
+                solve = None
+                if isinstance(answer, tuple):
+                    answer, solve = answer
+                action = np.asarray(answer, dtype=np.float32)
                 last, reward, terminated, truncated, info = env.step(action)
                 buffers.append(
                     EpisodeBuffer(  # built directly: DataCollector's step recorder needs JAX
@@ -219,13 +291,13 @@ def export_rollouts(
                         rewards=np.array([reward]),
                         terminations=np.array([terminated]),
                         truncations=np.array([truncated]),
-                        infos=step_infos(info),
+                        infos=step_infos(info, solve, seed),
                     )
                 )
             if exists:  # only now, so a rollout that fails midway leaves the old dataset in place
                 minari.delete_dataset(dataset_id)
-            with warnings.catch_warnings():  # Minari nags about an author e-mail and permalink
-                warnings.filterwarnings("ignore", message=r"`(code_permalink|author_email)` is set")
+            with warnings.catch_warnings():  # Minari nags about an author e-mail
+                warnings.filterwarnings("ignore", message=r"`author_email` is set")
                 return minari.create_dataset_from_buffers(
                     dataset_id=dataset_id,
                     buffer=buffers,
@@ -233,7 +305,8 @@ def export_rollouts(
                     eval_env=env.spec,
                     algorithm_name=name,
                     description=description,
-                    author="bookplace",
+                    author="bookplace",  # Minari stores authors as a set: {"bookplace"}
+                    code_permalink=code_version(),
                     data_format="hdf5",
                 )
         finally:
@@ -253,7 +326,10 @@ def export_dataset(
     """Replay the stored solver placements of a ``train.py generate`` directory into Minari.
 
     Rows without a placement (the solver returned nothing) are skipped; ``only_success`` keeps only
-    the rows the verifier accepted when labelled; ``limit`` keeps the first rows by seed.
+    the rows the verifier accepted when labelled; ``limit`` keeps the first rows by seed. How many
+    were dropped and why (:func:`select_rows`) is printed (with ``progress``) and ends the
+    dataset's description. The infos' solver side is the label's: its claim, status, objective and
+    solve time (its fallback stage is not stored: -1).
 
     The env reads float32 actions, so a stored placement is replayed to within ~3e-6 px or rad. A
     placement that sits exactly on a verifier limit can be judged differently after that rounding:
@@ -270,12 +346,12 @@ def export_dataset(
 
     _check_id(dataset_id)
     data = load(directory, allow_partial=True)
-    keep = np.all(np.isfinite(data["placement"].reshape(len(data), -1)), axis=1)
-    if only_success:
-        keep &= data["success"].astype(bool)
-    rows = np.flatnonzero(keep)[:limit]
+    rows, dropped = select_rows(data, only_success, limit)
+    message = drop_message(len(data), dropped)
+    if progress:
+        print(f"export {directory}: {message}")
     if len(rows) == 0:
-        raise ValueError(f"{directory} has no rows to export (only_success={only_success})")
+        raise ValueError(f"{directory} has no rows to export: {message}")
     spec = data.meta["spec"]
     shelf = shelf_for(spec["n_books"])  # the env's shelf for this N: actions are scaled by it
     order = iter(rows)  # export_rollouts plays the seeds in this order
@@ -287,7 +363,13 @@ def export_dataset(
                 f"seed {int(data['seed'][i])}: the env's instance has Θ {instance.theta.tolist()}, the "
                 f"dataset stored {data['theta'][i].tolist()}: was {directory} made with another generator?"
             )
-        return placement_to_action(data["placement"][i], shelf)
+        solve = SolveInfo(
+            claimed=bool(data["found"][i]),
+            status=str(data["status"][i]),
+            objective=float(data["objective"][i]),
+            solve_time_s=float(data["solve_time"][i]),
+        )  # a label's fallback stage is not stored: -1
+        return placement_to_action(data["placement"][i], shelf), solve
 
     return export_rollouts(
         dataset_id,
@@ -297,12 +379,56 @@ def export_dataset(
         algorithm_name=f"{spec['label']} labels ({Path(directory).name})",
         description=(
             f"BookPlace-v0 N={spec['n_books']}: {len(rows)} {spec['label'].upper()} solutions from "
-            f"{directory}, one step per episode; reward -disturbance on success, -2 on failure"
+            f"{directory}, one step per episode; reward -disturbance on success, -2 on failure; "
+            f"{message}"
         ),
         data_path=data_path,
         overwrite=overwrite,
         progress=progress,
     )
+
+
+def select_rows(data: Any, only_success: bool = False, limit: int | None = None) -> tuple[np.ndarray, dict]:
+    """The rows of a ``learners.dataset.Dataset`` to export, and how many were dropped for each
+    reason: ``no placement`` (the solver returned nothing), ``not verified`` (``only_success``),
+    ``beyond the limit`` (``limit``)."""
+    placed = np.all(np.isfinite(data["placement"].reshape(len(data), -1)), axis=1)
+    keep = placed & (data["success"].astype(bool) if only_success else True)
+    rows = np.flatnonzero(keep)
+    dropped = {
+        "no placement (the solver returned nothing)": int((~placed).sum()),
+        "not verified (only_success)": int((placed & ~keep).sum()),
+        "beyond the limit": max(0, len(rows) - limit) if limit is not None else 0,
+    }
+    return rows[:limit], dropped
+
+
+def drop_message(total: int, dropped: dict[str, int]) -> str:
+    """``"170 of 200 rows exported; dropped 30: 30 no placement (...)"``."""
+    gone = sum(dropped.values())
+    why = ", ".join(f"{n} {reason}" for reason, n in dropped.items() if n)
+    return f"{total - gone} of {total} rows exported" + (f"; dropped {gone}: {why}" if gone else "")
+
+
+def code_version() -> str:
+    """The package's version and, in a git checkout, its commit: the datasets' ``code_permalink``."""
+    from importlib import metadata
+
+    try:
+        version = metadata.version("bookplace")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=False,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except OSError:
+        commit = ""
+    return f"bookplace {version}" + (f", commit {commit}" if commit else "")
 
 
 def load_dataset(dataset_id: str, data_path: str | Path | None = None) -> Any:
