@@ -25,16 +25,17 @@ methods are bookplace.available_policies(). Without --methods (or --quick, --fid
 --summary-only) it prints what every method would cost and asks for them: exit code 2.
 """
 
-# Rough mean wall clock per solve [s], every attempt counted, on 2 shared cores at load 4-6
-# (2026-12-20: runs of the quick methods and of the best-known reference on the 400 test instances,
-# at data size 1000; the rest from BENCHMARKS.md's tables). Only for the estimate a bare run prints.
+# Rough mean wall clock per solve [s], every attempt counted, on 2 shared cores at load 4-6: measured
+# 2026-12-20 on the 400 test instances at data size 1000 for the 11 routes of the shipped best known
+# (bookplace/evaluation/data/best_known_n3.json), the rest from BENCHMARKS.md's tables. Only for the
+# estimate a bare run prints.
 ROUGH_SOLVE_S: dict[str, float] = {
-    "constructive": 0.002, "mpcc_zero": 0.5, "mpcc_manual": 0.15, "mpcc_constructive": 0.04, "admm": 0.6,
-    "admm_strict": 0.6, "admm_finish": 0.7, "best_of_starts": 0.3, "bonmin": 7.0, "miqp_full": 20.0,
-    "knn_mpcc": 0.2, "knn_mpcc_verified": 0.25, "knn_mpcc_fast": 0.1, "knn_miqp": 0.05,
-    "knn_miqp_verified": 0.08, "knn_miqp_polish": 0.13, "bc_mpcc": 0.5, "bc_direct": 0.01, "coco_miqp": 0.06,
-    "coco_miqp_verified": 0.08, "coco_miqp_small": 0.05, "knn_exact": 0.02, "knn_exact_cheapest": 0.07,
-    "knn_miqp_exact": 0.06, "coco_miqp_exact": 0.06, "miqp_full_exact": 20.0,
+    "constructive": 0.001, "mpcc_zero": 0.5, "mpcc_manual": 0.31, "mpcc_constructive": 0.037, "admm": 1.0,
+    "admm_strict": 1.0, "admm_finish": 1.1, "best_of_starts": 0.3, "bonmin": 7.0, "miqp_full": 20.0,
+    "knn_mpcc": 0.38, "knn_mpcc_verified": 0.4, "knn_mpcc_fast": 0.2, "knn_miqp": 0.034,
+    "knn_miqp_verified": 0.06, "knn_miqp_polish": 0.13, "bc_mpcc": 0.5, "bc_direct": 0.01, "coco_miqp": 0.06,
+    "coco_miqp_verified": 0.08, "coco_miqp_small": 0.05, "knn_exact": 0.018, "knn_exact_cheapest": 0.067,
+    "knn_miqp_exact": 0.055, "coco_miqp_exact": 0.055, "miqp_full_exact": 20.0,
 }  # fmt: skip
 UNKNOWN_SOLVE_S = 1.0  # a method registered since (a plugin)
 LABEL_ROW_S = 0.7  # s per MPCC training row (train.py generate: 1.4 rows/s on one core, 2026-12-20)
