@@ -146,7 +146,7 @@ def render_scene(
                     ring = to_image(c + (final[i] - c) * 0.82)
                 draw.line([*ring, ring[0]], fill=VIOLATION_COLOURS[kind], width=max(1, int(scale * 0.8)))
     if indices:
-        font = _font(max(9, round(7 * scale)))
+        font = _font(max(9, round(8 * scale)))
         for i in range(n + 1):
             x, y = to_image(verts[i].mean(axis=0)[None])[0]
             draw.text((x, y), str(i), fill=_TEXT, font=font, anchor="mm")

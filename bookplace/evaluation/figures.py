@@ -395,7 +395,7 @@ def _plot_failures(method: str, failed: list[dict], out: Path) -> list[Path]:
             kinds |= {v.kind for v in verdict.violations}
             judged = r.get("violations") or [str(v) for v in verdict.violations]
             caption = "; ".join(judged) or "no violation named"
-        after.set_title(f"after: {failure_title(r)}", fontsize=8)
+        after.set_title("after: " + failure_title(r).replace(" (", "\n(", 1), fontsize=8)
         after.set_xlabel("\n".join(textwrap.wrap(caption, 60)), fontsize=7)
         for ax in (before, after):
             ax.set_xticks([])

@@ -70,8 +70,9 @@ class BestKnownReference:
     @property
     def label(self) -> str:
         """A short name for the column header and the report."""
-        methods = ", ".join(self.provenance.get("methods", []))
-        return f"{Path(self.path).name or 'shipped'} ({methods}; {self.provenance.get('date', '?')})"
+        routes = len(self.provenance.get("methods", []))
+        name, date = Path(self.path).name or "shipped", self.provenance.get("date", "?")
+        return f"{name}: the cheapest verified of {routes} routes, {date}"
 
 
 def shipped_path(n_books: int) -> Path:

@@ -296,7 +296,8 @@ def summary_notes(rows: list[dict], n_books: int = 3) -> str:
     if what.startswith(SHIPPED):
         ref = shipped_reference(n_books)
         gap = (
-            f"the gap is to the shipped best known of each instance ({ref.label if ref else 'shipped'}), "
+            f"the gap is to the shipped best known of each instance ({ref.label if ref else 'shipped'}; "
+            "bookplace.evaluation.reference), "
             "the same whatever methods share the run (a negative gap: better than it)"
         )
     else:
