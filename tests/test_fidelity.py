@@ -94,3 +94,49 @@ def test_a_changed_solver_default_is_recomputed_with_a_message_naming_it(tmp_pat
     assert len((tmp_path / "results.jsonl").read_text().splitlines()) == 4  # kept, not mixed
     identities = json.loads((tmp_path / "identities.json").read_text())
     assert {first[0]["identity"], changed[0]["identity"]} <= set(identities)
+
+
+def test_an_edited_theta_file_is_recomputed_not_reused(tmp_path, capsys):
+    rows = [
+        sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i), GeneratorConfig()).theta for i in (0, 1)
+    ]
+    theta = tmp_path / "theta.json"
+    theta.write_text(json.dumps([r.tolist() for r in rows]))
+    config = evaluation.EvalConfig(
+        methods=("constructive",), n_test=2, theta_file=theta, out=tmp_path / "out"
+    )
+    first = evaluation.run(config)
+    capsys.readouterr()
+    rows[1][0] += 1.0  # in the second row, stored book 0 moved by 1 px: another instance
+    theta.write_text(json.dumps([r.tolist() for r in rows]))
+    again = evaluation.run(config)
+    assert "changed: instances" in capsys.readouterr().out
+    assert {r["identity"] for r in again}.isdisjoint({r["identity"] for r in first})
+    assert [r["theta"] for r in again] == [r.tolist() for r in rows]
+
+
+def test_relabelled_training_rows_are_recomputed_and_their_learner_refitted(tmp_path, capsys):
+    from bookplace.collect import GenerationConfig, generate
+    from learners.base import file_sha256
+    from learners.dataset import load
+
+    data_dir = tmp_path / "data"
+    generate(GenerationConfig(n=6, shard_size=3, jobs=1, progress=False), data_dir / "n3_mpcc")
+    config = evaluation.EvalConfig(
+        methods=("knn_exact",), sizes=(1,), n_test=1, data_dir=data_dir, out=tmp_path / "o"
+    )
+    first = evaluation.run(config)
+    again = evaluation.run(config)
+    assert [r["identity"] for r in again] == [r["identity"] for r in first]  # same rows: reused
+    capsys.readouterr()
+    shard = sorted((data_dir / "n3_mpcc").glob("shard_*.npz"))[0]  # holds the first solved row
+    columns = dict(np.load(shard))
+    columns["x"] = columns["x"] + 1e-3  # relabelled: other solutions, a sidecar of their own
+    with open(shard, "wb") as f:
+        np.savez(f, **columns)
+    side = shard.with_name(shard.name + ".json")
+    side.write_text(json.dumps({**json.loads(side.read_text()), "sha256": file_sha256(shard)}))
+    assert len(load(data_dir / "n3_mpcc").solved(1).theta) == 1  # still a valid dataset
+    changed = evaluation.run(config)
+    assert "changed: training_rows" in capsys.readouterr().out
+    assert {r["identity"] for r in changed}.isdisjoint({r["identity"] for r in first})

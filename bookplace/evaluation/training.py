@@ -25,7 +25,8 @@ def training_data(args: EvalConfig, size: int):
     return solved_training_set(training_dir(args), size, args.n_books, args.jobs, args.label)
 
 
-_FINGERPRINTS: dict[tuple[str, int], str] = {}  # per process: (dataset folder, size) -> fingerprint
+# per process: (dataset folder, size, its files' sizes and times) -> fingerprint
+_FINGERPRINTS: dict[tuple[Any, ...], str] = {}
 
 
 def training_fingerprint(args: EvalConfig, size: int) -> str:
@@ -41,9 +42,10 @@ def training_fingerprint(args: EvalConfig, size: int) -> str:
     from learners.dataset import meta_plan, read_meta
 
     directory = training_dir(args)
-    key = (str(directory.resolve()), size)
+    last = int(training_data(args, size).meta["seeds"][-1])  # labels on demand, so before the key
+    stats = tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(directory.iterdir()))
+    key = (str(directory.resolve()), size, stats)
     if key not in _FINGERPRINTS:
-        last = int(training_data(args, size).meta["seeds"][-1])
         meta = read_meta(directory)
         h = hashlib.sha256(json.dumps(meta["spec"], sort_keys=True).encode())
         for job in meta_plan(meta, directory):
