@@ -163,17 +163,15 @@ class StabilityReport:
         return float(self.rotation.max(initial=0.0))
 
 
-ANGLE_LIMIT_RAD = 100.0  # |θ| of a pose given to the simulator (far beyond any half turn)
-
-
 def checked_bodies(sizes: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``sizes`` (B, 2) and ``poses`` (B, 3) as float arrays, checked before chipmunk sees them: a book
     of zero, negative or non-finite size aborts the interpreter there (a zero moment of inertia),
     and a huge or non-finite pose is simulated into nonsense.
 
     Raises:
-        ValueError: wrong shapes, a size outside ``BOOK_SIZE_RANGE_PX``, a non-finite pose, a position
-            beyond ``POSE_LIMIT_PX`` or an angle beyond ``ANGLE_LIMIT_RAD``; the message names the book.
+        ValueError: wrong shapes, a size outside ``BOOK_SIZE_RANGE_PX``, a non-finite pose or a
+            position beyond ``POSE_LIMIT_PX``; the message names the book. An angle beyond ±π is taken
+            modulo a full turn, into [-π, π) (the same pose; a huge one would lose chipmunk's precision).
     """
     try:
         sizes = np.array(sizes, dtype=float)
@@ -191,11 +189,10 @@ def checked_bodies(sizes: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np
     for i, (x, y, theta) in enumerate(poses):
         if not np.all(np.isfinite((x, y, theta))):
             raise ValueError(f"book {i} has a non-finite pose ({x:g}, {y:g}, {theta:g})")
-        if max(abs(x), abs(y)) > POSE_LIMIT_PX or abs(theta) > ANGLE_LIMIT_RAD:
-            raise ValueError(
-                f"book {i} is posed at ({x:g}, {y:g}, {theta:g}): |x|, |y| must be at most "
-                f"{POSE_LIMIT_PX:g} px and |θ| at most {ANGLE_LIMIT_RAD:g} rad"
-            )
+        if max(abs(x), abs(y)) > POSE_LIMIT_PX:
+            raise ValueError(f"book {i} is at ({x:g}, {y:g}): |x|, |y| must be at most {POSE_LIMIT_PX:g} px")
+    turned = np.abs(poses[:, 2]) > np.pi  # only those: the reduction is not bitwise exact for the rest
+    poses[turned, 2] = (poses[turned, 2] + np.pi) % (2 * np.pi) - np.pi
     return sizes, poses
 
 

@@ -31,8 +31,8 @@ BAD_LENGTHS = [
 GOOD_LENGTHS = [10.0, 11.5, 40.0, 90.0, 999.0]
 BAD_COORDS = [float("nan"), float("inf"), float("-inf"), 1e300, -1e5, 10_000.5]
 GOOD_COORDS = [-9_999.0, -80.0, 0.0, 55.5, 9_999.0]
-BAD_ANGLES = [float("nan"), float("inf"), 1e3, -101.0]
-GOOD_ANGLES = [-99.0, -np.pi / 2, 0.0, 0.3, np.pi]
+BAD_ANGLES = [float("nan"), float("inf"), float("-inf")]
+GOOD_ANGLES = [-1e16, -99.0, -np.pi / 2, 0.0, 0.3, np.pi, 1e3]  # beyond ±π: modulo a full turn
 
 
 def _cases() -> list[dict]:

@@ -125,18 +125,6 @@ class EvalConfig:
     def __post_init__(self) -> None:
         for flag, folder in (("--out", self.out), ("--data-dir", self.data_dir)):
             check_output_folder(folder, flag)
-        for folder in self.reference:
-            if not (Path(folder) / "results.jsonl").is_file():
-                raise ValueError(f"--reference {folder}: no results.jsonl there (an evaluate.py --out)")
-        if self.readme is not None:
-            from bookplace.evaluation.fidelity import README_END, README_START
-
-            text = Path(self.readme).read_text() if Path(self.readme).is_file() else ""
-            if README_START not in text or README_END not in text:
-                raise ValueError(
-                    f"--readme {self.readme} must be a file with the lines {README_START} and {README_END} "
-                    "(the table goes between them)"
-                )
         known = available_policies()
         unknown = [m for m in self.methods if m not in known]
         if unknown:

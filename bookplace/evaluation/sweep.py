@@ -20,7 +20,7 @@ from typing import Any
 from tqdm import tqdm
 
 from bookplace.evaluation.config import EvalConfig
-from bookplace.evaluation.fidelity import write_fidelity
+from bookplace.evaluation.fidelity import README_END, README_START, write_fidelity
 from bookplace.evaluation.figures import write_plots
 from bookplace.evaluation.identity import (
     changed_inputs,
@@ -227,9 +227,30 @@ def summary_header(model: str = "paper", env: str = "v0") -> str:
     )
 
 
+def check_report_inputs(args: EvalConfig) -> None:
+    """The files the summary needs after the run, checked before it (a run of hours must not end in
+    a missing ``--reference`` folder)."""
+    for folder in args.reference:
+        if not (Path(folder) / "results.jsonl").is_file():
+            raise InputError(f"--reference {folder}: no results.jsonl there (an evaluate.py --out folder)")
+    if args.readme is not None:
+        text = Path(args.readme).read_text() if Path(args.readme).is_file() else ""
+        if README_START not in text or README_END not in text:
+            raise InputError(
+                f"--readme {args.readme} must be a file with the lines {README_START} and {README_END} "
+                "(the table goes between them)"
+            )
+
+
 def evaluate(args: EvalConfig) -> list[dict]:
     """Run the sweep (or, with ``summary_only``, read its records), write the tables and figures
-    into ``args.out`` and print the table; returns the records summarised."""
+    into ``args.out`` and print the table; returns the records summarised.
+
+    Raises:
+        InputError: a ``--reference`` folder without records, or a ``--readme`` without the results
+            markers (both found before any work), or a bad input file.
+    """
+    check_report_inputs(args)
     if args.summary_only:
         # the last record written per (method, size, seed): a folder rerun with other settings
         # holds the older ones too
