@@ -66,7 +66,7 @@ TABLE_I: dict[str, dict] = {
 # the same loop with verify in it, or a stricter claim (a variant of the row), and our best route for
 # the same inputs (a departure). The paper's KNN + MIQP row has no figures ("similar to CoCo").
 FIDELITY_ROWS: dict[str, dict[str, tuple[str, ...]]] = {
-    "mpcc_zero": {"variants": (), "departures": ("mpcc_constructive",)},
+    "mpcc_zero": {"variants": (), "departures": ()},
     "mpcc_manual": {"variants": (), "departures": ("mpcc_constructive",)},
     "admm": {"variants": ("admm_strict",), "departures": ("admm_finish",)},
     "knn_mpcc": {"variants": ("knn_mpcc_verified",), "departures": ("knn_exact",)},
