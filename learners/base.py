@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import zipfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -32,7 +33,7 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
-from learners.files import replacing, write_atomically
+from learners.files import check_readable, replacing, write_atomically
 
 ARTIFACT_FORMAT = 2  # bump when a saved learner's layout changes; 1 was meta.json + a pickled state.pkl
 META_FILE = "meta.json"
@@ -239,6 +240,10 @@ def load_artifact(
         raise ArtifactError(f"{path} was fitted for N = {meta.n_books} stored books, not N = {n_books}")
     if not arrays_file.exists():
         raise ArtifactError(f"{arrays_file} is missing: the artifact in {path} is incomplete")
+    try:
+        check_readable(arrays_file, MAX_ARTIFACT_BYTES, "a learner artifact's arrays")
+    except ValueError as e:
+        raise ArtifactError(str(e)) from None
     blob = arrays_file.read_bytes()  # hashed and parsed from the same bytes
     if hashlib.sha256(blob).hexdigest() != meta.arrays_sha256:
         raise ArtifactChecksumError(
@@ -246,11 +251,47 @@ def load_artifact(
             f"truncated or from another artifact. {_refit_hint(path, learner)}"
         )
     try:
+        check_unpacked_size(io.BytesIO(blob), MAX_ARTIFACT_BYTES, arrays_file)
         with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
     except Exception as e:  # numpy raises several types for malformed files; all mean the same here
         raise ArtifactError(f"{arrays_file} is not a readable array file ({e})") from e
     return meta, ArtifactArrays(arrays_file, arrays)
+
+
+MAX_ARTIFACT_BYTES = 2 << 30  # the paper's CoCo layer at 30 000 rows is 0.76 GiB
+
+
+def check_unpacked_size(source: Any, limit: int, name: Path) -> None:
+    """Refuse an ``.npz`` whose members unpack to more than ``limit`` bytes, before any is unpacked
+    (np.savez stores members as they are; a deflated member can claim far more than its file)."""
+    if not zipfile.is_zipfile(source):
+        return  # not an archive: numpy's own reading refuses it (a .npy, or pickle bytes it will not run)
+    with zipfile.ZipFile(source) as z:
+        total = sum(info.file_size for info in z.infolist())
+    if total > limit:
+        raise ValueError(
+            f"{name} unpacks to {total / 2**30:.1f} GiB, over the {limit / 2**30:.0f} GiB allowed"
+        )
+
+
+def checked(
+    arrays: ArtifactArrays, name: str, shape: tuple[int | None, ...], finite: bool = True
+) -> np.ndarray:
+    """The array ``name`` of an artifact, checked to have ``shape`` (None: any length there) and, with
+    ``finite``, no NaN or inf: a checksum proves the arrays are the ones saved, not that they are sane
+    (an artifact edited and its checksum rewritten).
+
+    Raises:
+        ArtifactError: the array is missing, misshapen or not finite; the message names it.
+    """
+    a = np.asarray(arrays[name])
+    fits = a.ndim == len(shape) and all(w is None or g == w for g, w in zip(a.shape, shape, strict=True))
+    if not fits:
+        raise ArtifactError(f"{arrays.file}: array {name!r} has shape {a.shape}, expected {shape}")
+    if finite and a.dtype.kind in "fc" and not np.all(np.isfinite(a)):
+        raise ArtifactError(f"{arrays.file}: array {name!r} holds NaN or inf")
+    return a
 
 
 def config_from(cls: type[C], settings: Mapping[str, Any], path: Path) -> C:

@@ -26,6 +26,7 @@ from learners.base import (
     ArtifactError,
     ArtifactMeta,
     check_theta,
+    checked,
     config_from,
     load_artifact,
     save_artifact,
@@ -196,7 +197,13 @@ class BCProposer:
         hidden = meta.settings.get("hidden")  # a JSON list; the config holds a tuple
         settings = {**meta.settings, "hidden": tuple(hidden) if isinstance(hidden, list) else hidden}
         proposer = cls(config_from(BCConfig, settings, path))
-        proposer.stats_ = {k: arrays[k] for k in ("theta_mean", "theta_std", "x_mean", "x_std")}
+        width = 5 * meta.n_books + 2
+        proposer.stats_ = {k: checked(arrays, k, (width,) if k.startswith("theta") else (None,))
+                           for k in ("theta_mean", "theta_std", "x_mean", "x_std")}  # fmt: skip
+        if np.any(proposer.stats_["theta_std"] <= 0) or np.any(proposer.stats_["x_std"] <= 0):
+            raise ArtifactError(f"{arrays.file}: the scales must be positive")
+        for key in (k for k in arrays if k.startswith("net")):
+            checked(arrays, key, arrays[key].shape)  # finite weights
         proposer.history_, proposer.data_size_ = meta.state.get("history", []), meta.data_size
         n_in, n_out = len(proposer.stats_["theta_mean"]), len(proposer.stats_["x_mean"])
         for m in range(proposer.config.ensemble):

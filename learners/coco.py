@@ -38,6 +38,7 @@ from learners.base import (
     ArtifactError,
     ArtifactMeta,
     check_theta,
+    checked,
     config_from,
     load_artifact,
     save_artifact,
@@ -494,8 +495,13 @@ class CoCoProposer:
         torch = _torch()
         meta, arrays = load_artifact(path, cls.name, n_books)
         proposer = cls(config_from(CoCoConfig, meta.settings, path))
-        proposer.strategies_ = arrays["strategies"]
-        proposer.mean_, proposer.std_ = arrays["mean"], arrays["std"]
+        width = 5 * meta.n_books + 2
+        proposer.strategies_ = checked(arrays, "strategies", (None, None))
+        proposer.mean_, proposer.std_ = checked(arrays, "mean", (width,)), checked(arrays, "std", (width,))
+        if np.any(proposer.std_ <= 0):
+            raise ArtifactError(f"{arrays.file}: the Θ scale must be positive, got {proposer.std_.tolist()}")
+        for key in (k for k in arrays if k.startswith("net.")):
+            checked(arrays, key, arrays[key].shape)  # finite weights
         if proposer.config.propose_from == "nearest":
             members = [arrays[f"member_{name}"] for name in ("features", "labels", "bits")]
             proposer._set_members(*members, arrays["member_x"] if proposer.config.keep_x else None)

@@ -22,9 +22,11 @@ from scipy.spatial import cKDTree
 
 from bookshelf_env.geometry import n_books_from_theta
 from learners.base import (
+    ArtifactError,
     ArtifactMeta,
     _column,
     check_theta,
+    checked,
     config_from,
     load_artifact,
     save_artifact,
@@ -183,9 +185,19 @@ class KNNProposer:
         """A proposer saved by :meth:`save`; refuses another learner, N or an old or damaged artifact."""
         meta, arrays = load_artifact(path, cls.name, n_books)
         proposer = cls(config_from(KNNConfig, meta.settings, path))
-        proposer.scale_ = arrays["scale"]
-        proposer._index(arrays["theta"] / arrays["scale"])
-        proposer.targets_ = arrays["targets"]
-        widths = arrays["widths"] if "widths" in arrays else (arrays["targets"].shape[1],)
+        width = 5 * meta.n_books + 2
+        theta = checked(arrays, "theta", (None, width))
+        scale = checked(arrays, "scale", (width,))
+        if np.any(scale <= 0):
+            raise ArtifactError(f"{arrays.file}: the Θ scale must be positive, got {scale.tolist()}")
+        targets = checked(arrays, "targets", (len(theta), None), finite=False)  # a label may lack duals
+        if proposer.config.target == "binaries" and not np.isin(targets, (0, 1)).all():
+            raise ArtifactError(f"{arrays.file}: a binaries learner's targets must be 0 or 1")
+        widths = arrays["widths"] if "widths" in arrays else (targets.shape[1],)
         proposer.widths_ = tuple(int(w) for w in np.atleast_1d(widths))
+        if proposer.config.target == "x" and not np.all(np.isfinite(targets[:, : proposer.widths_[0]])):
+            raise ArtifactError(f"{arrays.file}: a learner of x holds NaN or inf solutions")
+        proposer.scale_ = scale
+        proposer._index(theta / scale)
+        proposer.targets_ = targets
         return proposer

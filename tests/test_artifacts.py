@@ -209,3 +209,74 @@ def test_evaluate_refits_an_old_cached_learner_instead_of_reading_it(tmp_path):
     learner = fitted_learner("knn_mpcc", data, folder, refit_legacy=True)
     assert not marker.exists() and not (folder / "state.pkl").exists()
     assert len(learner.propose(data.theta[0], 3)) == 3
+
+
+def _tamper(folder: pathlib.Path, change_arrays=None, change_meta=None) -> None:
+    """Edit an artifact's arrays or meta and rewrite its checksum, as a careful forger would."""
+    arrays_file, meta_file = folder / ARRAYS_FILE, folder / META_FILE
+    if change_arrays:
+        with np.load(arrays_file) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        change_arrays(arrays)
+        with open(arrays_file, "wb") as f:
+            np.savez(f, **arrays)
+    meta = json.loads(meta_file.read_text())
+    if change_meta:
+        change_meta(meta)
+    meta["arrays_sha256"] = hashlib.sha256(arrays_file.read_bytes()).hexdigest()
+    meta_file.write_text(json.dumps(meta))
+
+
+def _nan_theta(a):
+    a["theta"] = np.full_like(a["theta"], np.nan)
+
+
+def _zero_scale(a):
+    a["scale"] = np.zeros_like(a["scale"])
+
+
+@pytest.mark.parametrize(
+    "target, arrays, meta, says",
+    [
+        ("x", _nan_theta, None, "'theta' holds NaN"),
+        ("x", _zero_scale, None, "scale must be positive"),
+        ("x", None, lambda m: m.update(n_books=5), "array 'theta' has shape"),
+        ("x", None, lambda m: m["settings"].update(target="binaries"), "must be 0 or 1"),
+        ("binaries", None, lambda m: m["settings"].update(target="x"), None),  # 0/1 values are finite x
+    ],
+)
+def test_values_are_checked_after_the_checksum(tmp_path, target, arrays, meta, says):
+    KNNProposer(KNNConfig(target=target)).fit(_toy()).save(tmp_path / "a")
+    _tamper(tmp_path / "a", arrays, meta)
+    if says is None:
+        KNNProposer.load(tmp_path / "a")  # well-formed values of another kind: loading cannot tell
+        return
+    with pytest.raises(ArtifactError, match=says):
+        KNNProposer.load(tmp_path / "a")
+
+
+def test_a_huge_arrays_file_is_refused_before_it_is_read(tmp_path):
+    import time
+
+    KNNProposer().fit(_toy()).save(tmp_path / "a")
+    with open(tmp_path / "a" / ARRAYS_FILE, "r+b") as f:
+        f.truncate(3 * 2**30)  # 3 GiB, sparse: reading it would take the memory
+    start = time.perf_counter()
+    with pytest.raises(ArtifactError, match="3072.0 MiB"):
+        KNNProposer.load(tmp_path / "a")
+    assert time.perf_counter() - start < 1.0
+
+
+def test_a_member_that_unpacks_to_gigabytes_is_refused_before_it_is_unpacked(tmp_path):
+    import zipfile
+
+    KNNProposer().fit(_toy()).save(tmp_path / "a")
+    arrays_file = tmp_path / "a" / ARRAYS_FILE
+    with zipfile.ZipFile(arrays_file, "a", compression=zipfile.ZIP_DEFLATED) as z:
+        with z.open("bomb.npy", "w", force_zip64=True) as member:  # 3 GiB of zeros, deflated to ~3 MiB
+            block = bytes(1 << 24)
+            for _ in range(192):
+                member.write(block)
+    _tamper(tmp_path / "a")  # the bomb kept, the checksum rewritten
+    with pytest.raises(ArtifactError, match="unpacks to 3.0 GiB"):
+        KNNProposer.load(tmp_path / "a")
