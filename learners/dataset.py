@@ -13,11 +13,13 @@ temporary file and renamed (``os.replace``), so a run killed midway resumes with
 duplicated: shard k always covers the same seeds. Loading a directory written with other
 settings, or another format version, raises :class:`DatasetMismatchError`.
 
-Integrity: each shard has a sidecar ``<shard>.json`` (its SHA-256, name, first seed and row count),
-renamed into place just before the shard. Loading checks the checksum and that the shard's seeds
-are the ones its name promises, and raises :class:`CorruptShardError` naming the file otherwise; a
-resumed run reports such shards and labels them again. A shard without a sidecar (written before
-sidecars existed) is checked by its seeds alone, and a resume records its sidecar.
+Integrity: each shard has a sidecar ``<shard>.json`` (its SHA-256, name, first seed, row count, N
+and label), renamed into place just before the shard. Loading checks the sidecar, the checksum, the
+shard's size before reading it (and what its members unpack to), that its seeds are the ones its
+name promises and that its Θ and placements are of the dataset's N, and raises
+:class:`CorruptShardError` naming the file otherwise; a resumed run reports such shards and labels
+them again. A shard without a sidecar counts as corrupt: an edited shard with its sidecar deleted
+looks just so.
 
 Seeds: training data uses seeds from 0 upward; test sets start at ``bookshelf_env.TEST_SEED_OFFSET``
 and a generated range may not cross it.
@@ -35,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from learners.base import file_sha256
-from learners.files import replacing, write_atomically
+from learners.files import check_readable, replacing, write_atomically
 
 FORMAT_VERSION = 2  # 2: the MPCC label's multipliers lam_x, lam_g per row (primal-dual warm starts)
 LABELS = ("mpcc", "miqp", "best")  # the label sources bookplace.collect knows
@@ -157,15 +159,23 @@ def meta_plan(meta: dict[str, Any], directory: str | Path) -> list[ShardJob]:
 
 
 def _sidecar_text(job: ShardJob, path: Path) -> str:
-    """A shard's sidecar: what it holds and the SHA-256 of its bytes."""
-    return json.dumps({"name": job.name, "first": job.first, "count": job.count, "sha256": file_sha256(path)})
+    """A shard's sidecar: what it holds (seeds, N, label) and the SHA-256 of its bytes."""
+    return json.dumps(
+        {"name": job.name, "first": job.first, "count": job.count, "n_books": job.n_books, "label": job.label,
+         "sha256": file_sha256(path)}
+    )  # fmt: skip
 
 
-def _read_sidecar(job: ShardJob) -> dict[str, Any] | None:
-    """The shard's recorded checksum and seeds, or None if it has no sidecar (an older dataset)."""
+def _read_sidecar(job: ShardJob) -> dict[str, Any]:
+    """The shard's recorded checksum, seeds, N and label.
+
+    Raises:
+        CorruptShardError: no sidecar (an edited shard whose sidecar was deleted looks just so), or
+            one that describes another shard, N or label.
+    """
     path = Path(job.directory) / job.sidecar
     if not path.exists():
-        return None
+        raise CorruptShardError(Path(job.directory) / job.name, "it has no sidecar (its checksum)")
     try:
         side = json.loads(path.read_text())
         ok = isinstance(side, dict) and isinstance(side.get("sha256"), str)
@@ -179,6 +189,11 @@ def _read_sidecar(job: ShardJob) -> dict[str, Any] | None:
             f"the sidecar describes {side.get('name')!r} (first seed {side.get('first')!r}, "
             f"{side.get('count')!r} rows), expected {job.name!r} (first seed {job.first}, {job.count} rows)",
         )
+    for key in ("n_books", "label"):  # sidecars written before these were recorded do not say
+        if key in side and side[key] != getattr(job, key):
+            raise CorruptShardError(
+                path, f"the sidecar is of a dataset with {key} {side[key]!r}, not {getattr(job, key)!r}"
+            )
     return side
 
 
@@ -195,13 +210,19 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
         raise FileNotFoundError(f"{path} does not exist")
     wanted = columns_for(job.label)
     side = _read_sidecar(job)
-    if side is not None:
-        digest = file_sha256(path)
-        if digest != side["sha256"]:
-            raise CorruptShardError(
-                path, f"its SHA-256 is {digest[:12]}…, the sidecar recorded {side['sha256'][:12]}…"
-            )
     try:
+        check_readable(path, MAX_SHARD_BYTES, "a dataset shard")
+    except ValueError as e:
+        raise CorruptShardError(path, str(e)) from None
+    digest = file_sha256(path)
+    if digest != side["sha256"]:
+        recorded = side["sha256"][:12]
+        raise CorruptShardError(path, f"its SHA-256 is {digest[:12]}…, the sidecar recorded {recorded}…")
+    try:
+        with zipfile.ZipFile(path) as z:
+            unpacked = sum(info.file_size for info in z.infolist())
+        if unpacked > MAX_SHARD_BYTES:
+            raise CorruptShardError(path, f"it unpacks to {unpacked / 2**20:.0f} MiB: not a shard of ours")
         with np.load(path, allow_pickle=False) as data:
             missing = [c for c in wanted if c not in data.files]
             if missing:
@@ -219,25 +240,28 @@ def read_shard(job: ShardJob) -> dict[str, np.ndarray]:
     bad = [c for c in wanted if columns[c].shape[:1] != want.shape]
     if bad:
         raise CorruptShardError(path, f"columns {bad} do not have {job.count} rows")
+    n = job.n_books  # a shard of another N under this dataset's meta.json (or an edited spec)
+    for column, shape in (("theta", (job.count, 5 * n + 2)), ("placement", (job.count, n + 1, 3))):
+        if columns[column].shape != shape:
+            raise CorruptShardError(
+                path, f"its {column} has shape {columns[column].shape}, a shard of N = {n} has {shape}"
+            )
     return columns
 
 
+MAX_SHARD_BYTES = 256 << 20  # a shard of 50 rows at N = 8 is under 1 MiB
+
+
 def shard_status(job: ShardJob) -> str:
-    """``"done"`` (present and intact), ``"missing"`` or ``"corrupt"``; records a missing sidecar."""
+    """``"done"`` (present and intact), ``"missing"`` or ``"corrupt"`` (then labelled again)."""
     path = Path(job.directory) / job.name
     if not path.exists():
         return "missing"
     try:
-        side = _read_sidecar(job)
         read_shard(job)
     except CorruptShardError as e:
         print(f"dataset: {e}; labelling it again", file=sys.stderr)
         return "corrupt"
-    if side is None:  # an older shard whose seeds check out: record its checksum from now on
-        write_atomically(
-            Path(job.directory) / job.sidecar,
-            _sidecar_text(job, path),
-        )
     return "done"
 
 

@@ -175,19 +175,45 @@ def test_a_corrupt_shard_fails_load_and_is_labelled_again_on_resume(pristine, tm
     np.testing.assert_array_equal(again["theta"], load(pristine)["theta"])
 
 
-def test_shards_without_sidecars_are_checked_by_their_seeds(pristine, tmp_path):
-    directory = tmp_path / "old"
+def test_a_shard_without_its_sidecar_is_corrupt_and_labelled_again(pristine, tmp_path):
+    """An edited shard with its sidecar deleted must not pass as an old, trusted one."""
+    directory = tmp_path / "edited"
     shutil.copytree(pristine, directory)
-    for side in directory.glob("shard_*.npz.json"):
-        side.unlink()
-    assert list(load(directory)["seed"]) == [0, 1, 2, 3]  # an older dataset still loads
     _swap_in_the_first_shard(directory / SECOND)
-    with pytest.raises(CorruptShardError, match=r"seeds 0\.\.1.*promises 2\.\.3"):
+    (directory / (SECOND + ".json")).unlink()
+    with pytest.raises(CorruptShardError, match="no sidecar"):
         load(directory)
     summary = generate(tiny(n=4), directory)
     assert summary["corrupt_shards"] == [SECOND] and summary["rows_written"] == 2
-    assert len(list(directory.glob("shard_*.npz.json"))) == 2  # resume records the missing sidecars
     assert list(load(directory)["seed"]) == [0, 1, 2, 3]
+
+
+def test_a_shard_of_another_n_is_corrupt_not_a_numpy_error(pristine, tmp_path):
+    other = tmp_path / "n2"
+    generate(tiny(n=4, n_books=2), other)
+    directory = tmp_path / "data"
+    shutil.copytree(pristine, directory)
+    for name in (SECOND, SECOND + ".json"):  # the N = 2 shard and its own sidecar
+        shutil.copyfile(other / name, directory / name)
+    with pytest.raises(CorruptShardError, match="n_books 2, not 3"):
+        load(directory)
+    assert generate(tiny(n=4), directory)["corrupt_shards"] == [SECOND]  # and relabelled
+    meta = json.loads((directory / "meta.json").read_text())
+    meta["spec"]["n_books"] = 5  # an edited spec: every shard's Θ is of N = 3
+    (directory / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(CorruptShardError, match="n_books 3, not 5|N = 5"):
+        load(directory)
+
+
+def test_a_shard_linked_to_a_device_is_refused_at_once(pristine, tmp_path):
+    directory = tmp_path / "data"
+    shutil.copytree(pristine, directory)
+    (directory / SECOND).unlink()
+    (directory / SECOND).symlink_to("/dev/zero")
+    start = time.perf_counter()
+    with pytest.raises(CorruptShardError, match="not a regular file"):
+        load(directory)
+    assert time.perf_counter() - start < 1.0
 
 
 def test_a_corrupt_shard_is_a_one_line_cli_error(pristine, tmp_path):

@@ -212,6 +212,12 @@ def fit(args: FitArgs) -> Path:
     from learners.dataset import load
 
     data = load(args.data, allow_partial=True)
+    if len(data) < data.meta["n"]:
+        print(
+            f"note: {args.data} holds {len(data)} of its {data.meta['n']} rows (shards missing: resume "
+            "it with train.py generate); fitting on the rows present",
+            file=sys.stderr,
+        )
     out = args.out_dir(int(data.meta["spec"]["n_books"]))
     if args.epochs_this_call == 0 and not (out / "checkpoint.pt").exists():
         raise ValueError(f"--epochs-this-call 0 saves a checkpoint, and {out} holds none")
