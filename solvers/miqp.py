@@ -292,8 +292,11 @@ class MIQPSolver:
         m.addSol(sol)
         return "partial"
 
-    def solve(self, instance: Instance, guess: Any = None, trial: int = 1) -> SolveResult:
-        """Solve the MIQP of ``instance`` from ``guess``.
+    def solve(
+        self, instance: Instance, guess: Any = None, trial: int = 1, time_limit: float | None = None
+    ) -> SolveResult:
+        """Solve the MIQP of ``instance`` from ``guess``; ``time_limit`` (s) caps SCIP for this call
+        below ``MIQPSettings.time_limit`` (a caller's whole-call budget: what it has left).
 
         ``guess``: None (no start: SCIP alone rarely finds a point in 60 s), a 130-vector of bits (a
         partial start), or the :class:`SolveResult` of :class:`solvers.pinned_qp.PinnedQP` for such a
@@ -317,6 +320,8 @@ class MIQPSolver:
                 )
         start_kind = "none" if start_bits is None else self._start(h, start_bits, qp)
         build_time = time.perf_counter() - start
+        limit = self.settings.time_limit if time_limit is None else min(self.settings.time_limit, time_limit)
+        h.m.setParam("limits/time", max(float(limit) - build_time, 0.01))  # the build counts too
         try:
             h.m.optimize()
         except Exception as e:  # pyscipopt raises plain Exception subclasses; wrap every one

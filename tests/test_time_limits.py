@@ -67,3 +67,17 @@ def test_admm_stops_at_its_overall_time_limit(capfd):
 def test_admm_time_limit_is_validated():
     with pytest.raises(ValueError, match="ADMMSettings.time_limit"):
         ADMMSettings(time_limit=0.0)
+
+
+def test_the_full_miqp_keeps_its_limit_for_the_whole_call_start_included():
+    """SCIP's own limit covered SCIP only: with the MPCC start and the pinned QP before it, a 1 s
+    miqp_full took 1.5-1.7 s. The whole call now gets the limit (CI's load: a generous margin here;
+    BENCHMARKS.md has the figures on 10 instances)."""
+    from bookplace import make_policy
+
+    policy = make_policy("miqp_full", time_limit=1.0)
+    policy.solve(_instance(0))  # builds the models
+    for offset in (1, 2, 3):
+        start = time.perf_counter()
+        policy.solve(_instance(offset))
+        assert time.perf_counter() - start <= 1.0 + 0.5

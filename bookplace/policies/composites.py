@@ -120,14 +120,23 @@ class StartedMIQP:
 
     ``start="mpcc"`` (default) solves the MPCC from the guess and maps its solution; ``"guess"``
     maps the guess itself (e.g. the before-scene, ``guess="manual"``); ``"none"`` starts cold.
+    ``time_limit`` (s) bounds the whole call: SCIP gets what the start left of it, less a margin for
+    reading its answer back (None: SCIP's own limit only).
     """
 
-    def __init__(self, miqp: Any, pinned: Any, mpcc: Any = None, start: str = "mpcc") -> None:
+    MARGIN = 0.1  # s kept back from SCIP's share for its answer, measured ≤ 0.05 s on the N = 3 MIQP
+
+    def __init__(
+        self, miqp: Any, pinned: Any, mpcc: Any = None, start: str = "mpcc", time_limit: float | None = None
+    ) -> None:
         if start not in ("mpcc", "guess", "none"):
             raise ValueError(f"StartedMIQP.start must be 'mpcc', 'guess' or 'none', got {start!r}")
         if start == "mpcc" and mpcc is None:
             raise ValueError("StartedMIQP with start='mpcc' needs an MPCC solver")
+        if time_limit is not None and not (isinstance(time_limit, int | float) and time_limit > 0):
+            raise ValueError(f"StartedMIQP.time_limit must be None or positive seconds, got {time_limit!r}")
         self.miqp, self.pinned, self.mpcc, self.start = miqp, pinned, mpcc, start
+        self.time_limit = time_limit
 
     def parts(self) -> tuple[Any, ...]:
         return tuple(p for p in (self.miqp, self.pinned, self.mpcc) if p is not None)
@@ -135,6 +144,7 @@ class StartedMIQP:
     def solve(self, instance: Instance, guess: Any = "manual", trial: int = 1) -> SolveResult:
         from solvers.guesses import initial_guess_vector
 
+        began = time.perf_counter()
         start: Any = None
         if self.start != "none":
             layout = self.pinned.binary_layout(instance)
@@ -146,7 +156,15 @@ class StartedMIQP:
                 bits = layout.encode(x)
                 qp = self.pinned.solve(instance, bits)
                 start = qp if qp.found else bits
-        return self.miqp.solve(instance, start, trial=trial)
+        if self.time_limit is None:
+            return self.miqp.solve(instance, start, trial=trial)
+        left = self.time_limit - (time.perf_counter() - began) - self.MARGIN
+        if left <= 0:
+            spent = time.perf_counter() - began
+            return SolveResult(
+                False, None, None, "time limit (spent on the start)", trials=trial, wall_time=spent
+            )
+        return self.miqp.solve(instance, start, trial=trial, time_limit=left)
 
 
 class FromConstructive:

@@ -44,15 +44,17 @@ def check_strategy(strategy: str) -> str:
     return strategy
 
 
-def mpcc_solver(strategy: str = PAPER_STRATEGY) -> Cascade:
-    """The MPCC as the named strategy: a :class:`Cascade` of MPCC leaves (one leaf for ``ipopt``)."""
+def mpcc_solver(strategy: str = PAPER_STRATEGY, time_limit: float | None = None) -> Cascade:
+    """The MPCC as the named strategy: a :class:`Cascade` of MPCC leaves (one leaf for ``ipopt``);
+    ``time_limit``: each leaf's wall-clock limit (None: ``MPCCSettings``' default)."""
     from solvers.mpcc import MPCCSettings, MPCCSolver
 
     check_strategy(strategy)
+    limit = {} if time_limit is None else {"time_limit": time_limit}
     cap = ITERATION_CAP if strategy.endswith("_capped") else MPCCSettings().max_iter
-    ipopt = MPCCSolver(MPCCSettings(max_iter=cap)) if strategy != "uno" else None
+    ipopt = MPCCSolver(MPCCSettings(max_iter=cap, **limit)) if strategy != "uno" else None
     uno_cap = UNO_ITERATION_CAP if strategy.endswith("_capped") else MPCCSettings().max_iter
-    uno = MPCCSolver(MPCCSettings(plugin="uno", max_iter=uno_cap)) if strategy != "ipopt" else None
+    uno = MPCCSolver(MPCCSettings(plugin="uno", max_iter=uno_cap, **limit)) if strategy != "ipopt" else None
     leaves = [leaf for leaf in (uno, ipopt) if leaf is not None]
     return Cascade(leaves, reject="status" if strategy.endswith("_status") else "verify", name=strategy)
 

@@ -30,8 +30,13 @@ from bookshelf_env.generator import shelf_for
 
 
 # ---- factories ----
-def _mpcc(strategy: str = PAPER_STRATEGY) -> Any:
-    return mpcc_solver(strategy)
+def _mpcc(strategy: str = PAPER_STRATEGY, time_limit: float | None = None) -> Any:
+    return mpcc_solver(strategy, time_limit)
+
+
+def _start_budget(time_limit: float) -> float:
+    """The MPCC start's share of a whole-solve budget: at most its own 10 s, at most half of it."""
+    return min(10.0, time_limit / 2)
 
 
 def constructive(*, n_books: int, data: Any = None, learner: Any = None) -> SolverPolicy:
@@ -102,8 +107,9 @@ def miqp_full(
     solver = StartedMIQP(
         MIQPSolver(MIQPSettings(time_limit=time_limit)),
         PinnedQP(),
-        _mpcc() if start == "mpcc" else None,
+        _mpcc(time_limit=_start_budget(time_limit)) if start == "mpcc" else None,
         start,
+        time_limit=time_limit,  # the whole call: start, pinned QP and SCIP
     )
     return SolverPolicy(solver, guess="manual", shelf=shelf_for(n_books))
 
@@ -327,7 +333,13 @@ def miqp_full_exact(
     from solvers.miqp import MIQPSettings, MIQPSolver
     from solvers.pinned_qp import PinnedQP
 
-    started = StartedMIQP(MIQPSolver(MIQPSettings(time_limit=time_limit)), PinnedQP(), _mpcc())
+    budget = _start_budget(time_limit)
+    started = StartedMIQP(
+        MIQPSolver(MIQPSettings(time_limit=time_limit)),
+        PinnedQP(),
+        _mpcc(time_limit=budget),
+        time_limit=time_limit,
+    )
     return SolverPolicy(Chained(started, _exact()), guess="manual", shelf=shelf_for(n_books))
 
 
