@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -400,7 +398,7 @@ def train_cases(draw):
             "--miqp-time-limit": st.sampled_from(["-1", "0", "0.5", "nan", "inf", "x"]),
             "--max-shards": st.sampled_from(["0", "1", "-1", "x"]),
         }
-        base = {"--n": "1", "--miqp-time-limit": "0.5", "--no-progress": None}
+        base = {"--n": "1", "--miqp-time-limit": "0.5", "--no-progress": None, "--jobs": "1"}
     elif command == "fit":
         flags = {
             "--learner": st.sampled_from(["knn", "coco", "bc", "svm", ""]),
@@ -428,15 +426,23 @@ def train_cases(draw):
 
 
 def _call(script: str, argv: list[str]) -> tuple[int, str]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-    try:
-        out = subprocess.run([sys.executable, str(ROOT / script), *argv], cwd=ROOT, capture_output=True,
-                             text=True, timeout=120, env=env)  # fmt: skip
-    except subprocess.TimeoutExpired as e:
-        raise CliFailure(f"{script} {argv} timed out after 120 s") from e
-    if out.returncode not in (0, 2) or "Traceback" in out.stderr:
-        raise CliFailure(f"{script} {argv}: exit {out.returncode}, stderr:\n{out.stderr[-3000:]}")
-    return out.returncode, out.stderr
+    """The script's ``main`` run in this process (the scripts only call it; tests/test_cli_errors.py
+    runs the real ones): its exit code and stderr. An exception out of ``main`` is a traceback the
+    user would see: it propagates as the finding."""
+    import contextlib
+    import io
+
+    from bookplace.commands import evaluate, train
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = train.main(argv) if script == "train.py" else (evaluate.main(argv) or 0)
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else 1
+    if code not in (0, 2):
+        raise CliFailure(f"{script} {argv}: exit {code}, stderr:\n{err.getvalue()[-3000:]}")
+    return code, err.getvalue()
 
 
 class CliRefused(ValueError):
@@ -461,6 +467,7 @@ def run_evaluate_cli(case) -> None:
         argv = {k: (str(theta) if v == "THETA" else v) for k, v in argv.items()}
         argv["--out"] = str(Path(d) / "out")
         argv["--data-dir"] = str(Path(d) / "data")
+        argv["--pictures"] = argv.get("--pictures", "0")
         _refused_or_accepted(*_call("evaluate.py", _flatten(argv)))
 
 
@@ -481,11 +488,205 @@ CLI_NAMES = ("--", "argument", "invalid choice", "usage", "GenerationConfig", "m
              "dataset", "theta", "Θ", "line", "n_books", "label", "seed", "learner", "method",
              "cannot be read")  # fmt: skip
 
+
+# ---------------------------------------------------------------- (7) physics, directly
+
+
+@st.composite
+def physics_cases(draw):
+    n = draw(st.integers(0, 9))
+    sizes = draw(st.lists(st.tuples(BOOK_SIZE, BOOK_SIZE), min_size=n, max_size=n))
+    pose = st.tuples(ANY_FLOAT, st.one_of(st.floats(0, 110), ANY_FLOAT), ANY_FLOAT)
+    poses = draw(st.lists(pose, min_size=n, max_size=n))
+    if draw(st.integers(0, 9)) == 0:  # a shape of another kind
+        poses = draw(st.one_of(JUNK, st.lists(JUNK, max_size=3)))
+    entry = draw(st.sampled_from(["report", "world", "settle"]))
+    return sizes, poses, entry
+
+
+def run_physics(case) -> None:
+    from bookshelf_env import Shelf
+    from bookshelf_env.physics import ShelfWorld, settle, stability_report
+
+    sizes, poses, entry = case
+    if entry == "report":
+        report = stability_report(Shelf(), sizes, poses, duration=0.1)
+        assert np.all(np.isfinite(report.displacement)) and np.all(np.isfinite(report.rotation))
+    elif entry == "world":
+        ShelfWorld(Shelf(), sizes, poses)
+    else:
+        settle(ShelfWorld(Shelf(), sizes, poses), max_time=0.1)
+
+
+# ---------------------------------------------------------------- (8) solver leaves
+
+
+def _solver(kind: str):
+    key = f"solver:{kind}"
+    if key not in _CACHE:
+        from solvers.constructive import ConstructiveSolver
+        from solvers.exact import ExactResolver
+        from solvers.mpcc import MPCCSettings, MPCCSolver
+        from solvers.pinned_qp import PinnedQP
+
+        _CACHE[key] = {
+            "constructive": ConstructiveSolver,
+            "mpcc": lambda: MPCCSolver(MPCCSettings(max_iter=30)),
+            "pinned_qp": PinnedQP,
+            "exact": ExactResolver,
+        }[kind]()
+    return _CACHE[key]
+
+
+@st.composite
+def solver_cases(draw):
+    kind = draw(st.sampled_from(["constructive", "mpcc", "pinned_qp", "exact"]))
+    shape = draw(st.sampled_from(["right", "right", "wrong", "junk", "name"]))
+    values = draw(st.sampled_from(["finite", "bits", "any"]))
+    seed = draw(st.integers(0, 4))
+    return kind, shape, values, seed, draw(st.integers(0, 2**31))
+
+
+def run_solvers(case) -> None:
+    from bookshelf_env import sample_instance
+    from solvers.result import SolveResult
+
+    kind, shape, values, seed, rng_seed = case
+    solver = _solver(kind)
+    inst = sample_instance(np.random.default_rng(seed))
+    rng = np.random.default_rng(rng_seed)
+    if kind == "pinned_qp":
+        size = solver.binary_layout(inst).n_bits
+    elif kind in ("mpcc", "exact"):
+        size = solver.model_for(inst).layout.n_vars
+    else:
+        size = 3 * (inst.n_books + 1)
+    if shape == "name":
+        guess = str(rng.choice(["manual", "zero", "constructive", "theta", "nonsense", ""]))
+    elif shape == "junk":
+        guess = [None, {"x": 1}, "x" * 3, 3.5][rng_seed % 4]
+    else:
+        n = size if shape == "right" else size + int(rng.integers(1, 5)) * int(rng.choice([-1, 1]))
+        if values == "bits":
+            guess = rng.integers(0, 2, max(n, 0)).astype(float)
+        elif values == "finite":
+            guess = rng.normal(0, 50, max(n, 0))
+        else:
+            guess = rng.choice([np.nan, np.inf, 1e308, -1e308, 0.0, 1.0], max(n, 0))
+        if kind == "constructive":
+            guess = guess[: 3 * (inst.n_books + 1)].reshape(-1, 3) if guess.size >= 3 else guess
+    result = solver.solve(inst, guess)
+    assert isinstance(result, SolveResult)
+    assert (result.placement is None) or np.all(np.isfinite(result.placement))
+
+
+# ---------------------------------------------------------------- (9) the composition layer
+
+
+@st.composite
+def policy_cases(draw):
+    from bookplace import available_policies
+
+    name = draw(st.one_of(st.sampled_from(available_policies()), st.text(max_size=6)))
+    n_books = draw(st.one_of(st.integers(-2, 10), JUNK))
+    keys = st.sampled_from(["k", "rank_first", "mpcc_strategy", "time_limit", "bogus", "finish", "start"])
+    values = st.one_of(st.integers(-3, 30), JUNK, st.sampled_from(["ipopt", "uno", "none"]))
+    options = draw(st.dictionaries(keys, values, max_size=2))
+    model = draw(st.sampled_from(["paper", "physical", "wobbly", None]))
+    obs = draw(st.sampled_from(["good", "nan", "short", "batch", "junk"]))
+    return name, n_books, options, model, obs
+
+
+def run_policies(case) -> None:
+    from bookplace import make_policy, policy_spec
+
+    name, n_books, options, model, obs = case
+    kwargs: dict[str, Any] = dict(options)
+    if model is not None:
+        kwargs["model"] = model
+    try:
+        needs_data = policy_spec(name).needs_data
+    except ValueError:
+        needs_data = False  # an unknown name: make_policy says so below
+    if needs_data:
+        kwargs["learner"] = _fitted_knn(policy_spec(name))
+    policy = make_policy(name, n_books=n_books, **kwargs)
+    if policy_spec(name).needs_before_scene or name in ("admm", "bonmin", "miqp_full", "best_of_starts"):
+        return  # built only: a before-scene policy's solves are the slow tests' business
+    inst = _instance()
+    theta = {"good": inst.theta, "nan": np.full(17, np.nan), "short": inst.theta[:5],
+             "batch": np.stack([inst.theta, inst.theta]), "junk": "theta"}[obs]  # fmt: skip
+    if n_books != 3 or name not in ("constructive", "knn_exact", "mpcc_constructive"):
+        return  # predict is fuzzed on the fast Θ-only policies of the instance's N
+    action, _ = policy.predict(theta)
+    assert np.all(np.isfinite(action))
+
+
+def _fitted_knn(spec):
+    """A tiny fitted learner for data-driven policies: KNN on 6 rows; others get a stand-in with the
+    attributes factories read (learners are not fuzzed here)."""
+    from types import SimpleNamespace
+
+    if "knn" not in _CACHE:
+        from learners.base import ArrayData
+        from learners.knn import KNNConfig, KNNProposer
+
+        rng = np.random.default_rng(0)
+        theta = np.tile(_instance().theta, (6, 1)) + rng.normal(0, 1, (6, 17))
+        data = ArrayData(theta=theta, x=rng.normal(size=(6, 87)), binaries=rng.integers(0, 2, (6, 130)))
+        _CACHE["knn"] = KNNProposer(KNNConfig(target="x")).fit(data)
+    stand_in = SimpleNamespace(member_x_=np.zeros((1, 1)))
+    return _CACHE["knn"] if "knn_learner_x" in str(spec.learner) else stand_in
+
+
+# ---------------------------------------------------------------- (10) learners
+
+
+@st.composite
+def learner_cases(draw):
+    rows = draw(st.integers(0, 8))
+    width = draw(st.sampled_from([17, 17, 12, 22, 0]))
+    row = st.lists(st.one_of(st.floats(-100, 100), ANY_FLOAT), min_size=width, max_size=width)
+    theta = draw(st.lists(row, min_size=rows, max_size=rows))
+    target = draw(st.sampled_from(["x", "binaries", "y"]))
+    k = draw(st.one_of(st.integers(-2, 12), JUNK))
+    query = draw(st.sampled_from(["row", "nan", "short", "junk"]))
+    artifact = draw(st.sampled_from(["save_load", "junk_meta", "none"]))
+    return theta, target, k, query, artifact, draw(st.integers(0, 2**31))
+
+
+def run_learners(case) -> None:
+    from learners.base import ArrayData
+    from learners.knn import KNNConfig, KNNProposer
+
+    theta, target, k, query, artifact, rng_seed = case
+    rng = np.random.default_rng(rng_seed)
+    theta = np.array(theta, dtype=float).reshape(len(theta), -1) if theta else np.zeros((0, 17))
+    n = len(theta)
+    data = ArrayData(theta=theta, x=rng.normal(size=(n, 87)), binaries=rng.integers(0, 2, (n, 130)))
+    knn = KNNProposer(KNNConfig(target=target)).fit(data)
+    q = {"row": theta[0] if len(theta) else np.zeros(17), "nan": np.full(17, np.nan), "short": np.zeros(5),
+         "junk": "q"}[query]  # fmt: skip
+    knn.propose(q, k)
+    if artifact == "none":
+        return
+    with tempfile.TemporaryDirectory() as d:
+        knn.save(Path(d) / "a")
+        if artifact == "junk_meta":
+            meta = json.loads((Path(d) / "a" / "meta.json").read_text())
+            key = list(meta)[rng_seed % len(meta)]
+            meta[key] = [None, "x", -1, {"a": 1}, 1e308][rng_seed % 5]
+            (Path(d) / "a" / "meta.json").write_text(json.dumps(meta))
+        KNNProposer.load(Path(d) / "a")
+
+
 # ---------------------------------------------------------------- the worker
 
 
 def _targets() -> dict[str, Target]:
     from bookshelf_env import GenerationError
+    from learners.base import ArtifactError
+    from solvers.result import SolverError
 
     return {
         "from_theta": Target("from_theta", theta_cases(), run_from_theta, (ValueError,),
@@ -495,12 +696,24 @@ def _targets() -> dict[str, Target]:
         "env": Target("env", env_cases(), run_env, (ValueError, TypeError), ENV_NAMES, KNOWN_ENV),
         "generator": Target("generator", generator_cases(), run_generator,
                             (ValueError, TypeError, GenerationError), GENERATOR_NAMES),
+        "physics": Target("physics", physics_cases(), run_physics, (ValueError,),
+                          ("book", "sizes", "poses", "Shelf")),
+        "solvers": Target("solvers", solver_cases(), run_solvers, (ValueError, SolverError),
+                          ("guess", "x ", "binaries", "placement", "shape", "PIQP", "finite", "vector",
+                           "MPCC")),
+        "policies": Target("policies", policy_cases(), run_policies, (ValueError,),
+                           ("policy", "n_books", "option", "profile", "strategy", "obs", "Θ", "MPCC",
+                            "time_limit", "k ", "rank_first", "start", "finish", "learner")),
+        "learners": Target("learners", learner_cases(), run_learners, (ValueError, ArtifactError),
+                           ("theta", "Θ", "k", "target", "x", "binaries", "rows", "artifact", "meta",
+                            "array")),
         "evaluate_cli": Target("evaluate_cli", evaluate_cases(), run_evaluate_cli, (CliRefused,), CLI_NAMES),
         "train_cli": Target("train_cli", train_cases(), run_train_cli, (CliRefused,), CLI_NAMES),
     }  # fmt: skip
 
 
-TARGETS = ("from_theta", "from_dict", "verify", "env", "generator", "evaluate_cli", "train_cli")
+TARGETS = ("from_theta", "from_dict", "verify", "env", "generator", "physics", "solvers", "policies",
+           "learners", "evaluate_cli", "train_cli")  # fmt: skip
 
 
 def fuzz(name: str, n: int, rng_seed: int) -> dict[str, Any]:
