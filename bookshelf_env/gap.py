@@ -1,7 +1,9 @@
-"""The widest free gap of a shelf: where the book in hand fits with every stored book left alone.
+"""Placements built by rule, with no optimisation: the widest free gap, all upright side by side,
+and the constructive placement made of the two.
 
-Used by the env's delta action mode (its zero action) and by the constructive baseline
-(``solvers.constructive``, which re-exports these names).
+These are geometry, not solvers: the env's delta action mode (its zero action) and residual action
+mode (its default base placement) use them, and the constructive baseline
+(``solvers.constructive``) wraps :func:`constructive_placement` behind the solver interface.
 """
 
 from __future__ import annotations
@@ -61,3 +63,39 @@ def default_placement(instance: Instance) -> np.ndarray:
         footprint = (0.0, float(instance.sizes[-1, 1]) / 2, 0.0)
     _, y, angle = footprint
     return np.vstack([instance.stored_poses, [0.0, y, angle]])
+
+
+def upright_placement(instance: Instance) -> np.ndarray | None:
+    """Every book upright side by side (the book in hand lying if it is taller than the shelf), evenly
+    spaced, the book in hand inserted where it moves the stored books least; None if they do not fit."""
+    n = instance.n_books
+    footprint = in_hand_footprint(instance)
+    if footprint is None:
+        return None
+    widths, heights = instance.sizes[:, 0].copy(), instance.sizes[:, 1].copy()
+    widths[n], heights[n] = footprint[0], 2 * footprint[1]
+    spare = instance.shelf.width - widths.sum()
+    if spare < 0 or heights.max() > instance.shelf.height:
+        return None
+    gap = spare / (n + 2)
+    order_stored = np.argsort(instance.stored_poses[:, 0], kind="stable")
+    best, best_cost = None, np.inf
+    for slot in range(n + 1):
+        order = [*order_stored[:slot], n, *order_stored[slot:]]
+        placement = np.zeros((n + 1, 3))
+        x = instance.shelf.left + gap
+        for book in order:
+            placement[book] = (x + widths[book] / 2, heights[book] / 2, footprint[2] if book == n else 0.0)
+            x += widths[book] + gap
+        cost = float(np.sum((placement[:n, :2] - instance.stored_poses[:, :2]) ** 2))
+        if cost < best_cost:
+            best, best_cost = placement, cost
+    return best
+
+
+def constructive_placement(instance: Instance) -> np.ndarray | None:
+    """The gap placement when one exists, else all upright side by side; None only when neither fits
+    (the books are wider than the shelf, or the book in hand fits it neither way). Every generated
+    instance has one: N + 1 books of at most 40 px fit the shelf of N side by side."""
+    placement = gap_placement(instance)
+    return placement if placement is not None else upright_placement(instance)
