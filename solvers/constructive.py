@@ -11,6 +11,9 @@ or books wider than the shelf, give found=False.
    width evenly between books and walls. N + 1 books of at most 40 px fit a 176 px shelf, so this
    always exists for generated instances: it is the proof that every instance is feasible, and the
    floor row of every table.
+
+The rule itself is geometry and lives in the world, ``bookshelf_env.gap`` (the env's residual
+action mode starts from it); this module puts it behind the solver interface and re-exports it.
 """
 
 from __future__ import annotations
@@ -20,46 +23,14 @@ import time
 import numpy as np
 
 from bookshelf_env.gap import GAP_CLEARANCE_PX as GAP_CLEARANCE_PX
+from bookshelf_env.gap import constructive_placement as constructive_placement
 from bookshelf_env.gap import gap_placement as gap_placement
 from bookshelf_env.gap import in_hand_footprint as in_hand_footprint
+from bookshelf_env.gap import upright_placement as upright_placement
 from bookshelf_env.geometry import Shelf
 from bookshelf_env.instance import Instance
 from bookshelf_env.verify import objective
 from solvers.result import SolveResult
-
-
-def upright_placement(instance: Instance) -> np.ndarray | None:
-    """Every book upright side by side (the book in hand lying if it is taller than the shelf), evenly
-    spaced; None if they do not fit."""
-    n = instance.n_books
-    footprint = in_hand_footprint(instance)
-    if footprint is None:
-        return None
-    widths, heights = instance.sizes[:, 0].copy(), instance.sizes[:, 1].copy()
-    widths[n], heights[n] = footprint[0], 2 * footprint[1]
-    spare = instance.shelf.width - widths.sum()
-    if spare < 0 or heights.max() > instance.shelf.height:
-        return None
-    gap = spare / (n + 2)
-    order_stored = np.argsort(instance.stored_poses[:, 0], kind="stable")
-    best, best_cost = None, np.inf
-    for slot in range(n + 1):
-        order = [*order_stored[:slot], n, *order_stored[slot:]]
-        placement = np.zeros((n + 1, 3))
-        x = instance.shelf.left + gap
-        for book in order:
-            placement[book] = (x + widths[book] / 2, heights[book] / 2, footprint[2] if book == n else 0.0)
-            x += widths[book] + gap
-        cost = float(np.sum((placement[:n, :2] - instance.stored_poses[:, :2]) ** 2))
-        if cost < best_cost:
-            best, best_cost = placement, cost
-    return best
-
-
-def constructive_placement(instance: Instance) -> np.ndarray | None:
-    """The gap placement when one exists, else all upright side by side."""
-    placement = gap_placement(instance)
-    return placement if placement is not None else upright_placement(instance)
 
 
 class ConstructiveSolver:

@@ -5,21 +5,26 @@ import hashlib
 
 import numpy as np
 
-from bookshelf_env import sample_instance, verify
 from bookshelf_env import gap as rule
+from bookshelf_env import sample_instance, verify
 from solvers import constructive as baseline
 
 # SHA-256 of the (60, 4, 3) float64 placements of seeds 0..59 from solvers.constructive's own
-# implementation at 1d19c49 (34 of the 60 need the all-upright fallback): the rule is bit-identical.
+# implementation at 1d19c49, before it moved here (34 of the 60 need the all-upright fallback); commit
+# 656c58e compared the two functions placement by placement on the same seeds.
 SEEDS_0_59_DIGEST = "44cbfd05a458eb50956440d183c3ebf919c56fe230cdbb173b089ae49cb1b551"
 
 
-def test_the_constructive_rule_is_bit_identical_to_the_baselines_on_60_seeds():
+def test_the_baseline_is_the_worlds_rule():
+    assert baseline.constructive_placement is rule.constructive_placement
+    assert baseline.upright_placement is rule.upright_placement
+
+
+def test_the_constructive_rule_is_bit_identical_to_the_old_baselines_on_60_seeds():
     placements, fallbacks = [], 0
     for seed in range(60):
         inst = sample_instance(np.random.default_rng(seed))
         new = rule.constructive_placement(inst)
-        np.testing.assert_array_equal(new, baseline.constructive_placement(inst))
         fallbacks += rule.gap_placement(inst) is None
         placements.append(new)
     assert fallbacks == 34  # both branches of the rule are compared
