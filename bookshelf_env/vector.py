@@ -1,20 +1,20 @@
 """Vector BookPlace envs that reset on the same step (every step is a whole episode).
 
 Gymnasium's default autoreset (next step) spends every other step of a one-step env on a reset
-that pays 0.0 and is not an episode. ``make_vec_env`` and the registered ``BookPlaceVec-v0`` and
-``BookPlaceVec-v1`` (``gym.make_vec("BookPlaceVec-v1", n, **env_kwargs)``) default to
-``AutoresetMode.SAME_STEP``.
+that pays 0.0 and is not an episode. ``make_vec_env`` and the registered ``BookPlaceVec-v0``
+(``gym.make_vec("BookPlaceVec-v0", n, **env_kwargs)``) default to ``AutoresetMode.SAME_STEP``.
+With an ``instance_pool``, pass one ``InstancePool`` (or a path): each copy then looks instances up
+instead of generating them (an async copy receives the pool pickled in memory, never on disk).
 """
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import gymnasium as gym
 
 VECTORIZATION_MODES = ("sync", "async")
-ENV_IDS = ("BookPlace-v0", "BookPlace-v1")
+ENV_IDS = ("BookPlace-v0",)
 
 
 def make_vec_env(
@@ -30,7 +30,8 @@ def make_vec_env(
         ValueError: ``num_envs`` is not a positive int, an unknown vectorization mode or env id.
     """
     if env_id not in ENV_IDS:
-        raise ValueError(f"env_id must be one of {ENV_IDS}, got {env_id!r}")
+        hint = " (BookPlace-v1 is now BookPlace-v0 with tolerances='v1')" if env_id == "BookPlace-v1" else ""
+        raise ValueError(f"env_id must be one of {ENV_IDS}, got {env_id!r}{hint}")
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
     if vectorization_mode not in VECTORIZATION_MODES:
@@ -44,7 +45,3 @@ def make_vec_env(
         vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode(autoreset_mode)},
         **env_kwargs,
     )
-
-
-# BookPlaceVec-v1's vector entry point: make_vec_env of BookPlace-v1.
-make_vec_env_v1 = functools.partial(make_vec_env, env_id="BookPlace-v1")

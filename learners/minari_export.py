@@ -56,9 +56,9 @@ VIOLATION_KINDS = (
 )
 
 
-def step_infos(info: dict[str, Any]) -> dict[str, Any]:
-    """An episode's ``infos`` from the env's step ``info``: the reset entry, then the verdict's."""
-    verdict = info.get("verdict")
+def step_infos(info: dict[str, Any], verdict: Any) -> dict[str, Any]:
+    """An episode's ``infos`` from the env's step ``info`` and its verdict
+    (``env.unwrapped.last_verdict``, None for a non-finite action): the reset entry, then the step's."""
     amounts = dict.fromkeys(VIOLATION_KINDS, 0.0)
     text = ""
     if verdict is not None:
@@ -69,8 +69,8 @@ def step_infos(info: dict[str, Any]) -> dict[str, Any]:
                 )
             amounts[v.kind] += float(v.amount)
         text = "; ".join(str(v) for v in verdict.violations)
-    elif "invalid_action" in info:
-        text = f"invalid_action: {info['invalid_action']}"
+    elif info.get("invalid_action", False):
+        text = "invalid_action: the action has NaN or infinite entries"
     return {
         "success": np.array([False, bool(info.get("success", False))]),
         "cost": np.array([np.nan, np.nan if verdict is None else float(verdict.cost)]),
@@ -207,8 +207,8 @@ def export_rollouts(
         try:
             bar = tqdm(seeds, desc=f"export {dataset_id}", unit="ep", disable=not progress)
             for i, seed in enumerate(bar):
-                obs, info = env.reset(seed=seed)
-                action = np.asarray(act(obs, info["instance"]), dtype=np.float32)
+                obs, _ = env.reset(seed=seed)
+                action = np.asarray(act(obs, env.unwrapped.instance), dtype=np.float32)
                 last, reward, terminated, truncated, info = env.step(action)
                 buffers.append(
                     EpisodeBuffer(  # built directly: DataCollector's step recorder needs JAX
@@ -219,7 +219,7 @@ def export_rollouts(
                         rewards=np.array([reward]),
                         terminations=np.array([terminated]),
                         truncations=np.array([truncated]),
-                        infos=step_infos(info),
+                        infos=step_infos(info, env.unwrapped.last_verdict),
                     )
                 )
             if exists:  # only now, so a rollout that fails midway leaves the old dataset in place

@@ -12,9 +12,10 @@
 :class:`SolverPolicy` that tries a proposer's candidates in order; :mod:`policies.paper` the
 paper's Table I figures; :mod:`policies.report` the tables and figures of ``evaluate.py`` (Wilson
 intervals, the paper's points, PNG and PDF); :mod:`policies.cli` the dataclass → argparse mapping
-of the scripts.
+of the scripts; :mod:`policies.base_placement` a policy by name as the env's residual base.
 """
 
+from policies.base_placement import base_policy
 from policies.registry import (
     PolicySpec,
     available_policies,
@@ -32,6 +33,7 @@ __all__ = [
     "PolicySpec",
     "SolverPolicy",
     "available_policies",
+    "base_policy",
     "describe_policies",
     "fitted_learner",
     "learner_artifact",

@@ -226,7 +226,7 @@ class SolverPolicy:
             if self.needs_before_scene:
                 raise ValueError(
                     "this SolverPolicy reads the before-scene (the manual guess: privileged "
-                    "information not in the observation): call predict(obs, instance=info['instance']) "
+                    "information not in the observation): call predict(obs, instance=env.unwrapped.instance) "
                     "or use a policy that needs Θ only (e.g. make_policy('mpcc_constructive'))"
                 )
             shelf = self.shelf or shelf_for(n_books_from_theta(rows.shape[1]))

@@ -14,13 +14,11 @@ from bookshelf_env.env import FAILURE_REWARD, action_to_placement
 from solvers.constructive import constructive_placement
 
 
-@pytest.mark.parametrize("env_id", ["BookPlace-v0", "BookPlace-v1"])
-def test_gymnasium_check_env_passes_without_warnings(env_id):
-    # made outside the strict block: with v1 registered, gym.make warns that v0 is "out of date"
-    # (bookshelf_env silences that notice under the default filters; v0 stays supported)
-    env = gym.make(env_id, render_mode="rgb_array").unwrapped
+@pytest.mark.parametrize("tolerances", ["v0", "v1"])
+def test_gymnasium_check_env_passes_without_warnings(tolerances):
     with warnings.catch_warnings():
-        warnings.simplefilter("error")
+        warnings.simplefilter("error")  # gym.make included: no "out of date" notice any more
+        env = gym.make("BookPlace-v0", render_mode="rgb_array", tolerances=tolerances).unwrapped
         check_env(env)
 
 
@@ -41,10 +39,12 @@ def test_the_env_is_reachable_by_module_path():
 def test_two_envs_with_the_same_seed_agree_step_by_step():
     a, b = gym.make("BookPlace-v0"), gym.make("BookPlace-v0")
     for seed in (0, 1):
-        oa, ia = a.reset(seed=seed)
-        ob, ib = b.reset(seed=seed)
+        oa, _ = a.reset(seed=seed)
+        ob, _ = b.reset(seed=seed)
         np.testing.assert_array_equal(oa, ob)
-        action = placement_to_action(constructive_placement(ia["instance"]), ia["instance"].shelf)
+        instance = a.unwrapped.instance
+        assert instance == b.unwrapped.instance
+        action = placement_to_action(constructive_placement(instance), instance.shelf)
         ra, rb = a.step(action)[1], b.step(action)[1]
         assert ra == rb
 
@@ -53,7 +53,7 @@ def test_reset_accepts_an_instance_and_rejects_unknown_options(instances):
     env = gym.make("BookPlace-v0")
     obs, info = env.reset(options={"instance": instances[3].to_dict()})
     np.testing.assert_allclose(obs, instances[3].theta.astype(np.float32))
-    assert info["instance"] == instances[3]
+    assert info == {} and env.unwrapped.instance == instances[3]
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"instnace": instances[3]})
 
@@ -65,12 +65,13 @@ def test_success_pays_the_scaled_cost_and_failure_the_penalty(instances):
     _, reward, terminated, truncated, info = env.step(
         placement_to_action(constructive_placement(inst), inst.shelf)
     )
-    assert terminated and not truncated and info["verdict"].success
+    assert terminated and not truncated and env.unwrapped.last_verdict.success
+    assert info["success"] and info["is_success"] and info["cost"] == env.unwrapped.last_verdict.cost
     assert -1.0 <= reward <= 0.0
     env.reset(options={"instance": inst})
     _, reward, *_, info = env.step(np.zeros(12, dtype=np.float32))  # all books at one spot
-    assert reward == FAILURE_REWARD and not info["verdict"].success
-    assert "overlap" in info["verdict"].kinds()
+    assert reward == FAILURE_REWARD and not info["success"] and not info["is_success"]
+    assert "overlap" in env.unwrapped.last_verdict.kinds()
 
 
 def test_step_before_reset_and_twice_are_errors():
@@ -119,7 +120,7 @@ def test_step_never_crashes_on_any_action(action):
     assert terminated and not truncated
     assert isinstance(reward, float) and np.isfinite(reward)
     if not np.all(np.isfinite(action)):
-        assert reward == FAILURE_REWARD and info["verdict"] is None
+        assert reward == FAILURE_REWARD and env.last_verdict is None and info["invalid_action"]
     else:
         assert info["clipped"] == bool(np.any(np.abs(action) > 1))
 

@@ -1,4 +1,4 @@
-"""The env's named options: reward_mode, action_mode, and same-step vector envs (issue 17)."""
+"""The env's named options: reward_mode, action_mode, and same-step vector envs (issues 17, 27)."""
 
 import warnings
 
@@ -9,28 +9,28 @@ from gymnasium.utils.env_checker import check_env
 
 import bookshelf_env
 from bookshelf_env import DeltaScale, make_vec_env, placement_to_action
-from bookshelf_env.env import FAILURE_REWARD, dense_reward, violation_score
+from bookshelf_env.env import ACTION_MODES, FAILURE_REWARD, REWARD_MODES, dense_reward, violation_score
 from bookshelf_env.gap import default_placement
 from bookshelf_env.verify import verify
 from solvers.constructive import constructive_placement, gap_placement, in_hand_footprint
 
-MODES = [(r, a) for r in ("sparse", "dense") for a in ("absolute", "delta")]
+MODES = [(r, a) for r in REWARD_MODES for a in ACTION_MODES]
 
 
 @pytest.mark.parametrize(("reward_mode", "action_mode"), MODES)
 def test_every_mode_passes_gymnasium_check_env_without_warnings(reward_mode, action_mode):
-    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)  # see test_env.py
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)
         check_env(env.unwrapped)
 
 
 @pytest.mark.parametrize(("reward_mode", "action_mode"), MODES)
 def test_every_mode_passes_stable_baselines3_check_env_without_warnings(reward_mode, action_mode):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)  # see test_env.py
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)
         sb3_checker.check_env(env)
 
 
@@ -62,7 +62,7 @@ def test_dense_pays_a_success_as_sparse_and_any_failure_less(instances):
         sparse.reset(options={"instance": inst})
         _, rd, *_, info = dense.step(action)
         _, rs, *_ = sparse.step(action)
-        assert info["success"] and info["verdict"].success
+        assert info["success"] and dense.unwrapped.last_verdict.success
         assert rd == rs and -1.0 <= rd <= 0.0
         dense.reset(options={"instance": inst})
         _, rf, *_, info = dense.step(np.zeros(12, dtype=np.float32))
@@ -80,8 +80,9 @@ def test_dense_pays_a_smaller_overlap_more(upright_scene):
         p[-1, 0] = x
         env.reset(options={"instance": instance})
         _, reward, *_, info = env.step(placement_to_action(p, instance.shelf))
-        assert info["verdict"].kinds() == {"overlap"}
-        depths.append(info["verdict"].violations[0].amount)
+        verdict = env.unwrapped.last_verdict
+        assert verdict.kinds() == {"overlap"} and info["cost"] == verdict.cost
+        depths.append(verdict.violations[0].amount)
         rewards.append(reward)
     assert depths[0] < depths[1] < depths[2]
     assert rewards[0] > rewards[1] > rewards[2] > FAILURE_REWARD
@@ -103,7 +104,8 @@ def test_a_non_finite_action_pays_the_failure_reward_in_dense_mode():
     env = gym.make("BookPlace-v0", reward_mode="dense", action_mode="delta")
     env.reset(seed=0)
     _, reward, *_, info = env.step(np.full(12, np.nan, dtype=np.float32))
-    assert reward == FAILURE_REWARD and info["verdict"] is None and not info["success"]
+    assert reward == FAILURE_REWARD and env.unwrapped.last_verdict is None and not info["success"]
+    assert info["invalid_action"] and np.isnan(info["cost"]) and np.isnan(info["placement"]).all()
 
 
 def test_the_delta_zero_action_is_the_documented_default_placement(instances):
@@ -148,11 +150,21 @@ def test_a_delta_action_moves_by_the_documented_scale(instances):
         (
             {"reward_mode": "shaped"},
             ValueError,
-            r"reward_mode must be one of \('sparse', 'dense'\), got 'shaped'",
+            r"reward_mode must be one of \('sparse', 'dense', 'improvement'\), got 'shaped'",
         ),
         ({"action_mode": "relative"}, ValueError, r"action_mode must be one of .*absolute.*got 'relative'"),
-        ({"delta_scale": DeltaScale()}, ValueError, r"delta_scale applies to action_mode='delta' only"),
-        ({"action_mode": "delta", "delta_scale": (1, 1, 1)}, TypeError, r"delta_scale must be a DeltaScale"),
+        (
+            {"delta_scale": DeltaScale()},
+            ValueError,
+            r"delta_scale applies to action_mode='delta' or 'residual' only",
+        ),
+        ({"action_mode": "delta", "delta_scale": "2 1 0.02"}, TypeError, r"delta_scale must be a DeltaScale"),
+        (
+            {"action_mode": "delta", "delta_scale": (2, 1)},
+            ValueError,
+            r"delta_scale needs 3 numbers \(x_px, y_px, theta_rad\), got 2",
+        ),
+        ({"action_mode": "residual", "delta_scale": {"x": 1}}, ValueError, r"delta_scale has unknown field"),
     ],
 )
 def test_bad_kwargs_are_clear_errors(kwargs, error, match):

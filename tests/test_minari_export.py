@@ -36,8 +36,8 @@ def test_rollouts_load_back_equal_to_the_env_and_the_actor(tmp_path):
     assert episode_seeds(ds).tolist() == seeds
     env = gym.make("BookPlace-v0")
     for seed, ep in zip(seeds, ds.iterate_episodes(), strict=True):
-        obs, info = env.reset(seed=seed)
-        action = constructive_actor(obs, info["instance"])
+        obs, _ = env.reset(seed=seed)
+        action = constructive_actor(obs, env.unwrapped.instance)
         _, reward, terminated, truncated, _ = env.step(action)
         np.testing.assert_array_equal(ep.observations, np.stack([obs, obs]))
         np.testing.assert_array_equal(ep.actions[0], action)
@@ -88,8 +88,8 @@ def test_infos_carry_cost_success_and_violations_equal_to_verify(tmp_path):
     for seed, ep, got in zip(seeds, ds.iterate_episodes(), episode_verdicts(ds), strict=True):
         assert set(ep.infos) == {"success", "cost", "violations", "violation_amount"}
         assert len(ep.infos["success"]) == len(ep.observations) == 2  # the reset's entry, the step's
-        obs, info = env.reset(seed=seed)
-        inst = info["instance"]
+        env.reset(seed=seed)
+        inst = env.unwrapped.instance
         want = verify(inst, action_to_placement(ep.actions[0], inst.shelf, inst.n_books))
         assert got["success"] == want.success == (ep.rewards[0] > FAILURE_REWARD)
         assert got["cost"] == pytest.approx(want.cost, rel=1e-9, abs=1e-9)

@@ -53,7 +53,7 @@ def test_predict_from_theta_alone_acts_in_the_env_as_the_dataset_says(labelled):
         action, _ = policy.predict(obs)
         _, reward, _, _, step = env.step(action)
         placement = step["placement"]
-        assert step["success"] == verify(info["instance"], placement).success
+        assert step["success"] == verify(env.unwrapped.instance, placement).success
         assert step["success"], f"N = {n}, seed {seed}: the stored solution's own warm start failed"
         assert reward > -1
 

@@ -113,21 +113,23 @@ def test_per_book_limits_equal_to_the_scalar_one_are_bitwise_v0(instances):
         RestStop(3.0, 0.1, displacement_limits=(float("nan"),))
 
 
-def test_bookplace_v1_judges_with_v1_and_v0_stays_v0():
+def test_tolerances_v1_judges_with_v1_and_v0_stays_v0():
+    """BookPlace-v1 was this env with tolerances="v1"; the id is retired (issue 27), the preset stays."""
     inst, placement = _scene(SETTLING)
     action = placement_to_action(placement, inst.shelf)
     rewards = {}
-    for env_id in ("BookPlace-v0", "BookPlace-v1"):
-        env = gym.make(env_id)
+    for version in ("v0", "v1"):
+        env = gym.make("BookPlace-v0", tolerances=version)
         env.reset(options={"instance": inst})
-        _, rewards[env_id], *_, info = env.step(action)
-        assert info["success"] == (env_id == "BookPlace-v1")
-    assert rewards["BookPlace-v0"] == -2.0 and -1.0 <= rewards["BookPlace-v1"] <= 0.0
-    assert gym.make("BookPlace-v1").unwrapped.tolerances == Tolerances.v1()
+        _, rewards[version], *_, info = env.step(action)
+        assert info["success"] == (version == "v1")
+    assert rewards["v0"] == -2.0 and -1.0 <= rewards["v1"] <= 0.0
+    assert gym.make("BookPlace-v0", tolerances="v1").unwrapped.tolerances == Tolerances.v1()
     assert BookPlaceEnv(tolerances="v0").tolerances == Tolerances()
-    vec = gym.make_vec("BookPlaceVec-v1", 2)
-    assert vec.envs[0].spec.id == "BookPlace-v1" and vec.envs[0].unwrapped.tolerances == Tolerances.v1()
+    vec = gym.make_vec("BookPlaceVec-v0", 2, tolerances="v1")
+    assert vec.envs[0].unwrapped.tolerances == Tolerances.v1()
     vec.close()
+    assert "BookPlace-v1" not in gym.registry
     with pytest.raises(TypeError, match="tolerances"):
         BookPlaceEnv(tolerances=3)
 
