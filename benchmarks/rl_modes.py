@@ -1,7 +1,8 @@
 """SB3 PPO and SAC on BookPlace-v0 in each reward mode × action mode, judged by ``verify``.
 
-Each run trains with the settings of ``examples/sb3_ppo.py`` (PPO n_steps 256, batch 64, gamma 0;
-SAC gamma 0, learning_starts 100; otherwise SB3 defaults, ``device="cpu"``) for a bounded number
+Each run trains with fixed settings (PPO n_steps 256, batch 64, gamma 0; SAC gamma 0,
+learning_starts 100; otherwise SB3 defaults, ``device="cpu"``: issue 17's sweep; the tuned,
+published baseline is ``examples/sb3_ppo.py`` with ``examples/hyperparams/``) for a bounded number
 of steps, then places the test instances (seeds ``TEST_SEED_OFFSET + seed + i``) with the
 deterministic action. Success is the verifier's; cost is the mean squared displacement of the
 stored books (px²) over the successes. Beside them: the constructive baseline and the delta

@@ -91,8 +91,11 @@ class BookPlaceEnv(gym.Env):
       per action unit. The base is the constructive placement
       (``bookshelf_env.gap.constructive_placement``: the gap placement, else every book upright side
       by side), which verifies on every generated instance, so the zero action succeeds from the
-      first step and an agent learns to lower the cost; or the placement of ``base_policy``. The
-      base is observed (see Observation Space) and is ``env.unwrapped.base_placement``.
+      first step and an agent learns to lower the cost; or the placement of ``base_policy``. Each
+      θ is then clipped to [-π/2, π/2], the absolute mode's range: a stored book lying at θ ≈ π/2
+      turned any further would be upside down by the verifier's rule (cos θ < 0), though the same
+      rectangle. The base is observed (see Observation Space) and is
+      ``env.unwrapped.base_placement``.
 
     ## Observation Space
     ``Box((5N+2,), float32)``, Θ:
@@ -362,9 +365,13 @@ class BookPlaceEnv(gym.Env):
             raise RuntimeError("call reset() first: the placement depends on the instance")
         if self.action_mode == "absolute":
             return action_to_placement(action, self.shelf, self.n_books)
-        origin = self._base if self.action_mode == "residual" else self._default
         a = np.asarray(action, dtype=float).reshape(-1, 3)
-        return origin + a * self.delta_scale.as_array()
+        if self.action_mode == "delta":
+            return self._default + a * self.delta_scale.as_array()
+        placement = self._base + a * self.delta_scale.as_array()
+        # a book lying at θ ≈ π/2 turned any further is upside down by the verifier's rule (cos θ < 0)
+        placement[:, 2] = np.clip(placement[:, 2], -np.pi / 2, np.pi / 2)
+        return placement
 
     def default_placement(self) -> np.ndarray:
         """The zero action's placement in delta mode (see Action Space); a copy."""

@@ -71,6 +71,15 @@ def test_a_residual_action_moves_the_base_by_the_residual_scale(instances):
     np.testing.assert_allclose(placed, expected, rtol=0, atol=1e-12)
 
 
+def test_a_residual_never_turns_a_lying_book_past_a_quarter_turn(instances):
+    env = gym.make("BookPlace-v0", action_mode="residual")
+    lying = next(i for i in instances if np.any(np.abs(i.stored_poses[:, 2]) > 1.5))
+    env.reset(options={"instance": lying})
+    placed = env.step(np.ones(12, dtype=np.float32))[4]["placement"]
+    assert np.all(np.abs(placed[:, 2]) <= np.pi / 2)
+    assert "upside_down" not in env.unwrapped.last_verdict.kinds()
+
+
 def test_the_improvement_reward_pays_the_cost_saved_and_a_failure_minus_three(upright_scene):
     instance, gap = upright_scene  # the gap placement costs 0: move book 0 right by 2 px, verified
     env = gym.make("BookPlace-v0", reward_mode="improvement", action_mode="delta", delta_scale=(1, 1, 0.1))
