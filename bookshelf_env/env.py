@@ -187,8 +187,9 @@ class BookPlaceEnv(gym.Env):
       placement. None or ``"constructive"``: the constructive placement. Otherwise a callable
       ``instance -> placement`` or an object with ``solve(instance)`` returning a placement or a
       record with ``.placement`` (a ``SolverPolicy``: build a registered policy by name in the
-      application layer, ``policies.base_policy("knn_exact", data=...)``; the world never imports
-      it). Where it finds no placement, the constructive one stands in (``info["base_fallback"]``).
+      application layer, ``bookplace.policies.base_placement.base_policy("knn_exact", data=...)``;
+      the world never imports it). Where it finds no placement, the constructive one stands in
+      (``info["base_fallback"]``).
       With a pool, each entry's base is computed once and kept.
 
     Vector envs: the default autoreset of ``gym.make_vec`` (next step) spends every other step on
@@ -296,8 +297,8 @@ class BookPlaceEnv(gym.Env):
         if isinstance(base_policy, str):
             raise ValueError(
                 f"base_policy={base_policy!r}: the env knows only 'constructive' by name; build a "
-                "registered policy in the application layer (policies.base_policy(name, data=...)) and "
-                "pass the object"
+                "registered policy in the application layer "
+                "(bookplace.policies.base_placement.base_policy(name, data=...)) and pass the object"
             )
         if callable(getattr(base_policy, "solve", None)):
             return base_policy.solve

@@ -51,10 +51,10 @@ import numpy as np
 import yaml
 
 import bookshelf_env
+from bookplace.evaluation.tables import wilson_interval
+from bookplace.policies.base_placement import base_policy
 from bookshelf_env import TEST_SEED_OFFSET, InstancePool, verify
 from bookshelf_env.gap import constructive_placement
-from policies import base_policy
-from policies.report import wilson_interval
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 VALIDATION_SEED_OFFSET = 900_000  # curve episodes: training seeds, far from the pool's 0..K-1

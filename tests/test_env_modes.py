@@ -1,6 +1,11 @@
 """The env's named options: reward_mode, action_mode, and same-step vector envs (issues 17, 27)."""
 
+import json
+import os
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -14,6 +19,7 @@ from bookshelf_env.gap import default_placement
 from bookshelf_env.verify import verify
 from solvers.constructive import constructive_placement, gap_placement, in_hand_footprint
 
+ROOT = Path(__file__).resolve().parents[1]
 MODES = [(r, a) for r in REWARD_MODES for a in ACTION_MODES]
 
 
@@ -230,26 +236,34 @@ def test_the_default_vector_autoreset_is_the_one_the_helper_avoids():
         envs.close()
 
 
-def test_the_rl_modes_benchmark_runs_and_writes_its_table(tmp_path, capsys):
-    pytest.importorskip("stable_baselines3")
-    from benchmarks.rl_modes import main
+def _rl_modes(*args: str) -> subprocess.CompletedProcess:
+    """benchmarks/rl_modes.py run as a user runs it (no test imports a benchmark)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "rl_modes.py"), *args],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done
 
-    rows = main(
-        ["--algos", "ppo", "--reward-modes", "dense", "--action-modes", "delta"]
-        + ["--timesteps", "64", "--n-eval", "2", "--out", str(tmp_path)]
-    )
-    assert [r["method"] for r in rows] == ["constructive", "delta zero action", "ppo"]
-    assert rows[0]["success_pct"] == 100.0
-    assert (tmp_path / "results.jsonl").read_text().count("\n") == 1
-    assert "| ppo | dense | delta |" in capsys.readouterr().out
+
+def test_the_rl_modes_benchmark_runs_and_writes_its_table(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    done = _rl_modes(
+        "--algos", "ppo", "--reward-modes", "dense", "--action-modes", "delta",
+        "--timesteps", "64", "--n-eval", "2", "--out", str(tmp_path),
+    )  # fmt: skip
+    rows = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert [r["method"] for r in rows] == ["ppo"]
+    assert "| constructive | — | — | — | — | 100 % |" in done.stdout
+    assert "| ppo | dense | delta |" in done.stdout
 
 
 def test_the_rl_modes_benchmark_passes_its_delta_scale_on(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from benchmarks.rl_modes import main
-
-    rows = main(
-        ["--algos", "ppo", "--reward-modes", "sparse", "--action-modes", "delta"]
-        + ["--delta-scale", "2", "1", "0.02", "--timesteps", "64", "--n-eval", "1", "--out", str(tmp_path)]
-    )
-    assert rows[-1]["delta_scale"] == str(DeltaScale(2.0, 1.0, 0.02))
+    _rl_modes(
+        "--algos", "ppo", "--reward-modes", "sparse", "--action-modes", "delta", "--delta-scale", "2", "1",
+        "0.02", "--timesteps", "64", "--n-eval", "1", "--out", str(tmp_path),
+    )  # fmt: skip
+    row = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[-1])
+    assert row["delta_scale"] == str(DeltaScale(2.0, 1.0, 0.02))

@@ -137,7 +137,7 @@ def test_bad_base_policies_are_clear_errors(instances):
 
 
 def test_a_registered_base_policy_is_resolved_in_the_application_layer(instances):
-    from policies import base_policy
+    from bookplace.policies.base_placement import base_policy
 
     assert base_policy("constructive") == "constructive"
     with pytest.raises(ValueError, match="base policy 'knn_exact' is data-driven and was given no data"):
