@@ -1,10 +1,11 @@
 """bookshelf_env: the BookPlace world — instances, physics, the verifier and the Gymnasium env.
 
 Importing this package registers ``BookPlace-v0`` (``gym.make("bookshelf_env:BookPlace-v0")``
-imports it for you) and ``BookPlaceVec-v0``, the same env whose ``gym.make_vec`` resets on the same
-step (``bookshelf_env.vector``). The verifier with its ties settled (issue 14, once the id
-``BookPlace-v1``) is ``gym.make("BookPlace-v0", tolerances="v1")``: one id, so Gymnasium never
-calls the documented default out of date.
+imports it for you) and ``BookPlaceVec-v0``, the same env for ``gym.make_vec``, resetting on the
+same step in either vectorization mode (``bookshelf_env.vector``; it is not for ``gym.make``). The
+verifier with its ties settled (issue 14, once the id ``BookPlace-v1``) is
+``gym.make("BookPlace-v0", tolerances="v1")``: one id, so Gymnasium never calls the documented
+default out of date.
 """
 
 import gymnasium as gym
@@ -34,10 +35,12 @@ ENV_ID_V1 = "BookPlace-v1"
 if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point="bookshelf_env.env:BookPlaceEnv")
 if VEC_ENV_ID not in gym.registry:
+    # vector_kwargs in the spec reach gym.make_vec's sync and async modes alike; a vector entry point
+    # reached only the default mode, and vectorization_mode="sync" / "async" reset on the next step
     gym.register(
         id=VEC_ENV_ID,
         entry_point="bookshelf_env.env:BookPlaceEnv",
-        vector_entry_point="bookshelf_env.vector:make_vec_env",
+        kwargs={"vector_kwargs": {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}},
     )
 
 __all__ = [

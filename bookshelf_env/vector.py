@@ -2,7 +2,12 @@
 
 Gymnasium's default autoreset (next step) spends every other step of a one-step env on a reset
 that pays 0.0 and is not an episode. ``make_vec_env`` and the registered ``BookPlaceVec-v0``
-(``gym.make_vec("BookPlaceVec-v0", n, **env_kwargs)``) default to ``AutoresetMode.SAME_STEP``.
+(``gym.make_vec("BookPlaceVec-v0", n, vectorization_mode="sync" | "async", **env_kwargs)``) reset
+on the same step (``AutoresetMode.SAME_STEP``). BookPlaceVec-v0's spec carries that as its
+``vector_kwargs``, which therefore replace any given to ``gym.make_vec``: for other vector
+arguments use ``make_vec_env`` or ``gym.make_vec("BookPlace-v0", ..., vector_kwargs=...)``. Until
+issue 27 the id had a vector entry point instead, which only the default mode reached: an explicit
+``vectorization_mode`` then reset on the next step, and half its steps were no episodes.
 With an ``instance_pool``, pass one ``InstancePool`` (or a path): each copy then looks instances up
 instead of generating them (an async copy receives the pool pickled in memory, never on disk).
 """

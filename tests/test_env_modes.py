@@ -203,11 +203,12 @@ def _rewards_of_single_envs(n_envs, n_steps, action, **kwargs):
     return out
 
 
-@pytest.mark.parametrize("make", ["registered", "helper"])
+@pytest.mark.parametrize("make", ["registered", "registered sync", "registered async", "helper"])
 def test_no_step_of_a_vector_env_pays_a_spurious_reset_reward(make):
     kwargs = {"reward_mode": "dense"}
-    if make == "registered":
-        envs = gym.make_vec(bookshelf_env.VEC_ENV_ID, num_envs=2, **kwargs)
+    if make.startswith("registered"):
+        mode = {"vectorization_mode": make.split()[1]} if " " in make else {}
+        envs = gym.make_vec(bookshelf_env.VEC_ENV_ID, num_envs=2, **mode, **kwargs)
     else:
         envs = make_vec_env(2, **kwargs)
     action = np.zeros(12, dtype=np.float32)  # always a failure in absolute mode: never 0.0

@@ -83,7 +83,10 @@ def _single(kwargs: dict, seconds: float, step: bool) -> float:
 
 
 def _vector(n: int, mode: str, kwargs: dict, seconds: float) -> float:
-    envs = gym.make_vec("BookPlaceVec-v0", n, vectorization_mode=mode, **kwargs)
+    # BookPlaceVec-v0 spelled out, so a checkout whose id reset on the next step in sync / async
+    # mode is measured the same way
+    same_step = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+    envs = gym.make_vec("BookPlace-v0", n, vectorization_mode=mode, vector_kwargs=same_step, **kwargs)
     try:
         envs.reset(seed=0)
         action = _actions(envs.action_space.shape)
