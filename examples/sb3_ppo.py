@@ -270,7 +270,8 @@ def _provenance() -> dict[str, Any]:
 
     root = Path(__file__).resolve().parents[1]
     commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True)
+    status = ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"]
+    dirty = subprocess.run(status, capture_output=True, text=True)
     return {
         "git_commit": commit.stdout.strip(),
         "git_dirty": bool(dirty.stdout.strip()),
