@@ -45,6 +45,7 @@ from learners.dataset import (
     shard_status,
     write_shard,
 )
+from learners.files import write_atomically
 
 # each label source is a policy of the composition layer: the MPCC from the manual guess, or the
 # full MIQP started from that MPCC's solution (bookplace.policies.composites.StartedMIQP); "best" is the
@@ -322,22 +323,11 @@ def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[
         for job in todo:
             yield solve_shard(job, config.miqp_time_limit)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from functools import partial
 
-    from bookplace.workers import die_with_parent
+    from bookplace.workers import pool_map
 
-    ctx = multiprocessing.get_context("spawn")  # no forked casadi / pymunk state
-    with ProcessPoolExecutor(
-        max_workers=config.jobs, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)
-    ) as pool:
-        futures = [pool.submit(solve_shard, job, config.miqp_time_limit) for job in todo]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        finally:
-            for fut in futures:
-                fut.cancel()
+    yield from pool_map(partial(solve_shard, miqp_time_limit=config.miqp_time_limit), todo, config.jobs)
 
 
 def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
@@ -360,9 +350,7 @@ def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
         "git_commit": _git_commit(),
         "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    tmp = meta_path.with_name(".tmp-meta.json")
-    tmp.write_text(json.dumps(meta, indent=2))
-    os.replace(tmp, meta_path)
+    write_atomically(meta_path, json.dumps(meta, indent=2))
     jobs = plan(config, directory)
     status = {j.name: shard_status(j) for j in jobs}
     corrupt = sorted(name for name, v in status.items() if v == "corrupt")
@@ -418,8 +406,9 @@ def solved_training_set(
         n = rows + int(np.ceil((size - have) / rate * 1.15 / shard) * shard)
         print(f"labelling training data in {directory}: {n} rows for {size} solved instances")
         generate(GenerationConfig(n=n, n_books=n_books, label=label, jobs=jobs, shard_size=shard), directory)
-    train = load(directory, allow_partial=True).solved(size)
-    if len(train.theta) < size:
-        raise RuntimeError(f"{directory} yields only {len(train.theta)} solved rows, fewer than {size}")
+    try:
+        train = load(directory, allow_partial=True).solved(size)
+    except ValueError as e:  # ten rounds of labelling did not reach the count
+        raise RuntimeError(f"{directory}: {e}") from None
     train.meta["directory"] = str(directory)
     return train

@@ -102,6 +102,8 @@ class Tolerances:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"Tolerances.{name} must be >= 0 and finite, got {value!r}")
+        if self.settle_time > 60.0:  # s simulated per verify; more only makes a call take minutes
+            raise ValueError(f"Tolerances.settle_time must be at most 60 s, got {self.settle_time!r}")
         if not -1.0 <= self.upright_cos <= 1.0:
             raise ValueError(f"Tolerances.upright_cos must be in [-1, 1], got {self.upright_cos!r}")
         if not isinstance(self.early_stop, bool):
@@ -180,8 +182,10 @@ def check_placement(instance: Instance, placement: np.ndarray) -> np.ndarray:
     """Validate a placement's shape and values; return it as float64 (N+1, 3).
 
     Raises:
-        ValueError: wrong shape, or a NaN or infinite entry.
+        ValueError: wrong shape, a NaN or infinite entry, or a masked array with masked entries.
     """
+    if np.ma.is_masked(placement):  # np.asarray would drop the mask and judge the hidden numbers
+        raise ValueError("a placement must be plain numbers; this masked array has masked entries")
     try:
         arr = np.asarray(placement, dtype=float)
     except (TypeError, ValueError, OverflowError) as e:

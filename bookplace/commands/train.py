@@ -15,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from bookplace.commands.flags import add_dataclass_arguments, dataclass_values
+from bookplace.commands.flags import OneLineParser, add_dataclass_arguments, dataclass_values
+from bookplace.workers import WorkerError
+from learners.files import check_output_folder
 
 USAGE = """Offline data generation and learner training from the command line (CleanRL-style script).
 
@@ -24,7 +26,8 @@ USAGE = """Offline data generation and learner training from the command line (C
     python train.py generate --n 1000 --label best --out runs/data/n3_best # best of several starts
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray
     python train.py generate --n 5000 --out runs/data/n3_mpcc --backend ray --ray-address auto  # ray start
-    python train.py fit --learner knn --data runs/data/n3_mpcc --out runs/learners/knn_n3
+    python train.py fit --learner knn --data runs/data/n3_mpcc            # -> runs/learners/knn_n3
+    python train.py fit --learner bc --data runs/data/n3_mpcc             # -> runs/learners/bc_n3 (3 members)
     python train.py fit --learner coco --data runs/data/n3_mpcc --size 1000 --out runs/learners/coco_1000
     python train.py export-minari --data runs/data/n3_mpcc --dataset-id bookplace/n3-mpcc-v0
     python train.py export-minari --method mpcc_constructive --n 200 --dataset-id bookplace/n3-cmpcc-v0
@@ -66,6 +69,9 @@ class GenerateArgs:
     max_shards: int | None = field(default=None, metadata={"help": "stop after this many new shards"})
     no_progress: bool = field(default=False, metadata={"help": "no tqdm progress bar"})
 
+    def __post_init__(self) -> None:
+        check_output_folder(self.out, "--out")
+
 
 @dataclass(frozen=True)
 class FitArgs:
@@ -73,15 +79,24 @@ class FitArgs:
 
     learner: str = field(default="knn", metadata={"help": "knn, coco or bc"})
     data: str = field(default="runs/data/n3_mpcc", metadata={"help": "a dataset made by train.py generate"})
-    out: str = field(
-        default="runs/learners/knn_n3",
-        metadata={"help": "artifact folder (meta.json, arrays.npz); evaluate.py --learner-path reads it"},
+    out: str | None = field(
+        default=None,
+        metadata={
+            "help": "artifact folder (meta.json, arrays.npz); evaluate.py --learner-path reads it. Default: "
+            "runs/learners/<learner>_n<N> (knn --target binaries: knn_binaries_n<N>), N the dataset's"
+        },
     )
     size: int | None = field(default=None, metadata={"help": "use the first SIZE solved rows (None: all)"})
     target: str = field(
         default="x", metadata={"help": "knn only: x (MPCC warm starts) or binaries (pinned QP)"}
     )
     seed: int = field(default=0, metadata={"help": "training seed (coco, bc)"})
+    ensemble: int = field(
+        default=3,
+        metadata={
+            "help": "bc only: independently seeded members (3: what the bc_mpcc and bc_direct methods fit)"
+        },
+    )
     epochs_this_call: int | None = field(
         default=None,
         metadata={
@@ -92,6 +107,8 @@ class FitArgs:
     )
 
     def __post_init__(self) -> None:
+        if self.out is not None:
+            check_output_folder(self.out, "--out")
         if self.epochs_this_call is not None and (self.learner != "coco" or self.epochs_this_call < 0):
             raise ValueError(
                 f"--epochs-this-call needs --learner coco and a count >= 0, got {self.epochs_this_call!r} "
@@ -103,6 +120,15 @@ class FitArgs:
             raise ValueError(f"--size must be >= 1, got {self.size}")
         if self.target not in ("x", "binaries"):
             raise ValueError(f"--target must be x or binaries, got {self.target!r}")
+        if self.ensemble < 1:
+            raise ValueError(f"--ensemble must be >= 1, got {self.ensemble}")
+
+    def out_dir(self, n_books: int) -> Path:
+        """``--out``, or the default named by the learner kind (and knn's target) and N."""
+        if self.out is not None:
+            return Path(self.out)
+        kind = "knn_binaries" if self.learner == "knn" and self.target == "binaries" else self.learner
+        return Path("runs/learners") / f"{kind}_n{n_books}"
 
 
 @dataclass(frozen=True)
@@ -132,6 +158,8 @@ class ExportArgs:
     overwrite: bool = field(default=False, metadata={"help": "replace an existing dataset of this id"})
 
     def __post_init__(self) -> None:
+        if self.data_path is not None:
+            check_output_folder(self.data_path, "--data-path")
         if self.n is not None and self.n < 1:
             raise ValueError(f"--n must be >= 1, got {self.n}")
         if self.seed_start < 0 or self.size < 1:
@@ -142,7 +170,7 @@ SUBCOMMANDS: dict[str, type] = {"generate": GenerateArgs, "fit": FitArgs, "expor
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=USAGE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog="train.py", description=USAGE)
     sub = parser.add_subparsers(dest="command", required=True)
     for name, cls in SUBCOMMANDS.items():
         add_dataclass_arguments(sub.add_parser(name, help=cls.__doc__, description=cls.__doc__), cls)
@@ -183,12 +211,15 @@ def fit(args: FitArgs) -> Path:
     """Fit a learner on the solved rows of a dataset and save it; returns the artifact folder."""
     from learners.dataset import load
 
-    if args.epochs_this_call == 0 and not (Path(args.out) / "checkpoint.pt").exists():
-        raise ValueError(f"--epochs-this-call 0 saves a checkpoint, and {args.out} holds none")
-    train = load(args.data, allow_partial=True).solved(args.size)
+    data = load(args.data, allow_partial=True)
+    out = args.out_dir(int(data.meta["spec"]["n_books"]))
+    if args.epochs_this_call == 0 and not (out / "checkpoint.pt").exists():
+        raise ValueError(f"--epochs-this-call 0 saves a checkpoint, and {out} holds none")
+    try:
+        train = data.solved(args.size)
+    except ValueError as e:
+        raise ValueError(f"{args.data}: {e} (--size {args.size})") from None
     rows = len(train.theta)
-    if args.size is not None and rows < args.size:
-        raise ValueError(f"{args.data} has {rows} solved rows, fewer than --size {args.size}")
     start = time.perf_counter()
     if args.learner == "knn":
         from learners.knn import KNNConfig, KNNProposer
@@ -198,13 +229,12 @@ def fit(args: FitArgs) -> Path:
         from learners.coco import CoCoConfig, CoCoProposer
 
         learner = CoCoProposer(CoCoConfig(seed=args.seed)).fit_to(
-            args.out, train, progress=True, stop_after=args.epochs_this_call
+            out, train, progress=True, stop_after=args.epochs_this_call
         )
     else:
         from learners.bc import BCConfig, BCProposer
 
-        learner = BCProposer(BCConfig(seed=args.seed)).fit(train)
-    out = Path(args.out)
+        learner = BCProposer(BCConfig(seed=args.seed, ensemble=args.ensemble)).fit(train)
     if args.learner != "coco":  # fit_to saved it already
         learner.save(out)
     (out / "fit_args.json").write_text(
@@ -213,7 +243,8 @@ def fit(args: FitArgs) -> Path:
             indent=2,
         )
     )
-    print(f"fitted {args.learner} on {rows} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
+    what = f"bc ({args.ensemble}-member ensemble)" if args.learner == "bc" else args.learner
+    print(f"fitted {what} on {rows} solved rows in {time.perf_counter() - start:.1f} s -> {out}")
     if not getattr(learner, "finished_", True):
         print(
             f"unfinished: epochs trained so far {len(learner.history_)} (the artifact is the best of them); "
@@ -234,8 +265,11 @@ def export_minari(args: ExportArgs) -> Any:
         if spec.needs_data:
             from bookplace.collect import solved_training_set
 
-            if args.data is None:
-                raise ValueError(f"--method {args.method} is data-driven: give --data DIR, its training set")
+            if args.data is None or not (Path(args.data) / "meta.json").is_file():
+                raise ValueError(
+                    f"--method {args.method} is data-driven: --data must be a dataset train.py generate "
+                    f"made (a folder with meta.json), got {args.data}"
+                )
             data = solved_training_set(args.data, args.size)
         policy = make_policy(args.method, data=data)
         n = args.n or 100
@@ -277,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         args = cls(**values)
         {"generate": generate, "fit": fit, "export-minari": export_minari}[ns.command](args)
     # bad settings or paths, or a missing optional extra (Ray, Minari): a message, no traceback
-    except (ValueError, FileNotFoundError, ImportError) as e:
+    except (ValueError, OSError, ImportError, WorkerError) as e:
         print(f"train.py {ns.command}: {e}", file=sys.stderr)
         return 2
     return 0

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from bookplace.policies.registry import available_policies, policy_spec
 from bookshelf_env import TEST_SEED_OFFSET, TOLERANCE_PRESETS, GeneratorConfig
+from learners.files import check_output_folder
 from solvers.model import MODEL_PROFILES
 
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
@@ -31,7 +32,11 @@ class EvalConfig:
 
     out: Path = field(default=Path("runs/eval"), metadata={"help": "output folder (results.jsonl resumes)"})
     methods: tuple[str, ...] = field(
-        default=(), metadata={"help": "policy ids (see bookplace.available_policies()); empty: all"}
+        default=(),
+        metadata={
+            "help": "policy ids (see bookplace.available_policies()), or all; evaluate.py without it "
+            "prints what every method would cost and exits 2 (EvalConfig's empty: all)"
+        },
     )
     sizes: tuple[int, ...] = field(
         default=(100, 500, 1000),
@@ -118,6 +123,20 @@ class EvalConfig:
     )
 
     def __post_init__(self) -> None:
+        for flag, folder in (("--out", self.out), ("--data-dir", self.data_dir)):
+            check_output_folder(folder, flag)
+        for folder in self.reference:
+            if not (Path(folder) / "results.jsonl").is_file():
+                raise ValueError(f"--reference {folder}: no results.jsonl there (an evaluate.py --out)")
+        if self.readme is not None:
+            from bookplace.evaluation.fidelity import README_END, README_START
+
+            text = Path(self.readme).read_text() if Path(self.readme).is_file() else ""
+            if README_START not in text or README_END not in text:
+                raise ValueError(
+                    f"--readme {self.readme} must be a file with the lines {README_START} and {README_END} "
+                    "(the table goes between them)"
+                )
         known = available_policies()
         unknown = [m for m in self.methods if m not in known]
         if unknown:

@@ -29,9 +29,15 @@ from bookplace.evaluation.identity import (
     identity_inputs,
 )
 from bookplace.evaluation.records import InputError, load_done, record, record_key, reference_objectives
+from bookplace.evaluation.report import write_report
 from bookplace.evaluation.tables import summarise, write_summary
 from bookplace.evaluation.testset import test_set
-from bookplace.evaluation.training import artifact_meta, trained_learner, training_data
+from bookplace.evaluation.training import (
+    artifact_meta,
+    trained_learner,
+    training_data,
+    training_fingerprint,
+)
 from bookplace.policies.registry import (
     PolicySpec,
     add_spec,
@@ -42,7 +48,9 @@ from bookplace.policies.registry import (
     policy_spec,
     takes_option,
 )
+from bookplace.workers import pool_map
 from bookshelf_env import Instance, Tolerances
+from learners.files import write_atomically
 
 CHUNK = 5  # instances per unit of work: the granularity of progress and of resuming
 # per process: each (method, size, run identity) is built once; the identity keeps a policy of
@@ -64,7 +72,7 @@ def policy_for(args: EvalConfig, method: str, size: int, identity: str):
             # data are labelled only when a fit is needed
             # the paper's MPCC labels keep the cache folder they always had; other labels get their own
             root = args.data_dir / "learners" / ("" if args.label == "mpcc" else args.label)
-            path = learner_cache(method, root, args.n_books, size)
+            path = learner_cache(method, root, args.n_books, size, training_fingerprint(args, size))
             learner = fitted_learner(
                 method, lambda: training_data(args, size), path, n_books=args.n_books, refit_legacy=True
             )
@@ -111,25 +119,22 @@ def run(args: EvalConfig) -> list[dict]:
         sizes: tuple[int, ...] = (artifact_meta(args)["data_size"],)
     else:
         sizes = args.sizes
-    tests = test_set(args)  # a bad Θ file fails here, before anything is written
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--out {args.out} cannot be made: {e.strerror or e}") from None
+    tests = test_set(args)  # a bad Θ file fails here, before any record is written
     path = args.out / "results.jsonl"
     if args.overwrite and path.exists():
         path.unlink()
     done = load_done(path)
     # Rewrite what survived, so a torn line from an interrupted run cannot linger.
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
-    os.replace(tmp, path)
+    write_atomically(path, "".join(json.dumps(r) + "\n" for r in done.values()))
     jobs = []
-    identities = {}
+    identities: dict[tuple[str, int], str] = {}
     known = load_identities(args.out)
     for method in methods:
         spec = policy_spec(method)
-        inputs = identity_inputs(args, spec)
-        identity = identities[method] = identity_hash(inputs)
-        known[identity] = inputs
-        report_stale(method, identity, inputs, done.values(), known)
         if args.jobs > 1 and not spec.portable:
             raise ValueError(
                 f"method {method!r} was registered with a factory worker processes cannot import: register "
@@ -139,6 +144,10 @@ def run(args: EvalConfig) -> list[dict]:
             print(f"skipping {method}: it reads the before-scene, which a Θ file does not carry")
             continue
         for size in sizes if spec.needs_data else (0,):
+            inputs = identity_inputs(args, spec, size)  # labels the training data first, if missing
+            identity = identities[(method, size)] = identity_hash(inputs)
+            known[identity] = inputs
+            report_stale(method, size, identity, inputs, done.values(), known)
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s, identity) not in done]
             if todo and spec.needs_data and args.jobs > 1:
                 policy_for(args, method, size, identity)  # data and learners are made (and cached) once, here
@@ -146,33 +155,18 @@ def run(args: EvalConfig) -> list[dict]:
     write_identities(args.out, known)
     total = sum(len(j[3]) for j in jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
-        pool = None
-        if args.jobs == 1:
-            chunks = map(_run_chunk, jobs)
-        else:
-            import multiprocessing as mp
-
-            from bookplace.workers import die_with_parent
-
-            ctx = mp.get_context("spawn")
-            pool = ctx.Pool(args.jobs, initializer=die_with_parent, initargs=(os.getpid(),))
-            chunks = pool.imap_unordered(_run_chunk, jobs)
-        try:
-            for recs in chunks:
-                for rec in recs:
-                    sink.write(json.dumps(rec) + "\n")
-                    done[record_key(rec)] = rec
-                sink.flush()
-                bar.update(len(recs))
-        finally:
-            if pool is not None:  # an error or an interrupt ends the workers with the parent's loop
-                pool.terminate()
-                pool.join()
+        chunks = map(_run_chunk, jobs) if args.jobs == 1 else pool_map(_run_chunk, jobs, args.jobs)
+        for recs in chunks:
+            for rec in recs:
+                sink.write(json.dumps(rec) + "\n")
+                done[record_key(rec)] = rec
+            sink.flush()
+            bar.update(len(recs))
     wanted = {s for s, _ in tests}
     return [
         r
         for r in done.values()
-        if r["seed"] in wanted and r["method"] in identities and r.get("identity") == identities[r["method"]]
+        if r["seed"] in wanted and r.get("identity") == identities.get((r["method"], r["data_size"]))
     ]
 
 
@@ -189,33 +183,29 @@ def load_identities(out: Path) -> dict[str, Any]:
 
 
 def write_identities(out: Path, known: dict[str, Any]) -> None:
-    tmp = out / f".{IDENTITIES_FILE}.tmp"
-    tmp.write_text(json.dumps(known, sort_keys=True))
-    os.replace(tmp, out / IDENTITIES_FILE)
+    write_atomically(out / IDENTITIES_FILE, json.dumps(known, sort_keys=True))
 
 
-def report_stale(method: str, identity: str, inputs: dict, records: Any, known: dict[str, Any]) -> None:
-    """Say so when ``--out`` holds records of ``method`` made under other settings: they stay in
-    results.jsonl, are not reused, and the method is computed anew (never mixed)."""
+def report_stale(
+    method: str, size: int, identity: str, inputs: dict, records: Any, known: dict[str, Any]
+) -> None:
+    """Say so when ``--out`` holds records of ``method`` at ``size`` made under other settings or on
+    other data: they stay in results.jsonl, are not reused, and are computed anew (never mixed)."""
     stale: dict[str | None, int] = {}
     for r in records:
-        if r["method"] == method and r.get("identity") != identity:
+        if r["method"] == method and r["data_size"] == size and r.get("identity") != identity:
             stale[r.get("identity")] = stale.get(r.get("identity"), 0) + 1
     for old, count in stale.items():
         if old in known:
             changed = changed_inputs(known[old], inputs)
-            why = (
-                "changed: "
-                + ", ".join(changed[:6])
-                + (f" and {len(changed) - 6} more" if len(changed) > 6 else "")
-            )
+            more = f" and {len(changed) - 6} more" if len(changed) > 6 else ""
+            why = "changed: " + ", ".join(changed[:6]) + more
         else:
-            why = (
-                "made before this folder recorded its settings (an older version, or another solver default)"
-            )
+            why = "made before this folder recorded its settings (an older version or another default)"
+        at = f" at data size {size}" if size else ""
         print(
-            f"note: {count} stored records of {method} were made under other settings ({why}); they are "
-            "kept in results.jsonl but not reused: computing anew"
+            f"note: {count} stored records of {method}{at} were made under other settings ({why}); they "
+            "are kept in results.jsonl but not reused: computing anew"
         )
 
 
@@ -253,11 +243,15 @@ def evaluate(args: EvalConfig) -> list[dict]:
     else:
         records = run(args)
     rows = summarise(records, args.n_books, reference_objectives(args.reference, records))
-    table = write_summary(rows, args.out, summary_header(args.model, args.env))
+    table = write_summary(rows, args.out, summary_header(args.model, args.env), args.n_books)
     write_plots(records, args.out, args.n_books, args.pictures)
     fidelity = write_fidelity(records, args.out, args.n_books, args.readme)
+    write_report(records, rows, args.out, args, args.pictures)
     print(table)
     if fidelity:
         print("\n" + fidelity)
-    print(f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv and the figures (PNG and PDF)")
+    print(
+        f"\nwrote {args.out}/results.jsonl, summary.md, summary.csv, the figures (PNG and PDF) and "
+        "report.html (all of it on one page, opens offline)"
+    )
     return records
