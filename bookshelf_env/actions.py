@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from bookshelf_env.geometry import Shelf
+from bookshelf_env.geometry import POSE_LIMIT_PX, Shelf
 from bookshelf_env.plain_kwargs import from_plain
 
 ACTION_MODES = ("absolute", "delta", "residual")
@@ -34,6 +34,12 @@ class DeltaScale:
                 or value <= 0
             ):
                 raise ValueError(f"DeltaScale.{name} must be a finite number > 0, got {value!r}")
+        for name in ("x_px", "y_px"):  # so that base + one action unit stays within the pose limit
+            if getattr(self, name) > POSE_LIMIT_PX / 2:
+                raise ValueError(
+                    f"DeltaScale.{name} must be at most {POSE_LIMIT_PX / 2:g} px (half the pose limit), "
+                    f"got {getattr(self, name)!r}"
+                )
 
     def as_array(self) -> np.ndarray:
         """(3,) px, px, rad per action unit."""

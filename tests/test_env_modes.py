@@ -185,6 +185,11 @@ def test_a_bad_delta_scale_is_a_clear_error(bad):
         DeltaScale(**bad)
 
 
+def test_a_delta_scale_beyond_half_the_pose_limit_is_refused():
+    with pytest.raises(ValueError, match=r"DeltaScale\.y_px must be at most 5000 px"):
+        gym.make("BookPlace-v0", action_mode="residual", delta_scale=(1, 6000, 0.1))
+
+
 def test_make_vec_env_rejects_bad_arguments():
     with pytest.raises(ValueError, match="num_envs must be an int >= 1, got 0"):
         make_vec_env(0)
