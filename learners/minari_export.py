@@ -99,10 +99,12 @@ VIOLATION_KINDS = (
 )
 
 
-def step_infos(info: dict[str, Any], solve: SolveInfo | None = None, seed: int = -1) -> dict[str, Any]:
-    """An episode's ``infos`` from the env's step ``info``, what the solver said (``solve``; None:
-    not a solver) and the reset ``seed``: the reset entry, then the step's."""
-    verdict = info.get("verdict")
+def step_infos(
+    info: dict[str, Any], verdict: Any = None, solve: SolveInfo | None = None, seed: int = -1
+) -> dict[str, Any]:
+    """An episode's ``infos`` from the env's step ``info``, its verdict (``env.unwrapped.last_verdict``;
+    None for a non-finite action), what the solver said (``solve``; None: not a solver) and the reset
+    ``seed``: the reset entry, then the step's."""
     amounts = dict.fromkeys(VIOLATION_KINDS, 0.0)
     text = ""
     if verdict is not None:
@@ -113,8 +115,8 @@ def step_infos(info: dict[str, Any], solve: SolveInfo | None = None, seed: int =
                 )
             amounts[v.kind] += float(v.amount)
         text = "; ".join(str(v) for v in verdict.violations)
-    elif "invalid_action" in info:
-        text = f"invalid_action: {info['invalid_action']}"
+    elif info.get("invalid_action", False):
+        text = "invalid_action: the action has NaN or infinite entries"
     solve = solve or SolveInfo()
     return {
         "success": np.array([False, bool(info.get("success", False))]),
@@ -275,8 +277,8 @@ def export_rollouts(
         try:
             bar = tqdm(seeds, desc=f"export {dataset_id}", unit="ep", disable=not progress)
             for i, seed in enumerate(bar):
-                obs, info = env.reset(seed=seed)
-                answer = act(obs, info["instance"])
+                obs, _ = env.reset(seed=seed)
+                answer = act(obs, env.unwrapped.instance)
                 solve = None
                 if isinstance(answer, tuple):
                     answer, solve = answer
@@ -291,7 +293,7 @@ def export_rollouts(
                         rewards=np.array([reward]),
                         terminations=np.array([terminated]),
                         truncations=np.array([truncated]),
-                        infos=step_infos(info, solve, seed),
+                        infos=step_infos(info, env.unwrapped.last_verdict, solve, seed),
                     )
                 )
             if exists:  # only now, so a rollout that fails midway leaves the old dataset in place

@@ -1,6 +1,11 @@
-"""The env's named options: reward_mode, action_mode, and same-step vector envs (issue 17)."""
+"""The env's named options: reward_mode, action_mode, and same-step vector envs (issues 17, 27)."""
 
+import json
+import os
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -9,28 +14,29 @@ from gymnasium.utils.env_checker import check_env
 
 import bookshelf_env
 from bookshelf_env import DeltaScale, make_vec_env, placement_to_action
-from bookshelf_env.env import FAILURE_REWARD, dense_reward, violation_score
+from bookshelf_env.env import ACTION_MODES, FAILURE_REWARD, REWARD_MODES, dense_reward, violation_score
 from bookshelf_env.gap import default_placement
 from bookshelf_env.verify import verify
 from solvers.constructive import constructive_placement, gap_placement, in_hand_footprint
 
-MODES = [(r, a) for r in ("sparse", "dense") for a in ("absolute", "delta")]
+ROOT = Path(__file__).resolve().parents[1]
+MODES = [(r, a) for r in REWARD_MODES for a in ACTION_MODES]
 
 
 @pytest.mark.parametrize(("reward_mode", "action_mode"), MODES)
 def test_every_mode_passes_gymnasium_check_env_without_warnings(reward_mode, action_mode):
-    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)  # see test_env.py
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)
         check_env(env.unwrapped)
 
 
 @pytest.mark.parametrize(("reward_mode", "action_mode"), MODES)
 def test_every_mode_passes_stable_baselines3_check_env_without_warnings(reward_mode, action_mode):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)  # see test_env.py
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        env = gym.make("BookPlace-v0", reward_mode=reward_mode, action_mode=action_mode)
         sb3_checker.check_env(env)
 
 
@@ -62,7 +68,7 @@ def test_dense_pays_a_success_as_sparse_and_any_failure_less(instances):
         sparse.reset(options={"instance": inst})
         _, rd, *_, info = dense.step(action)
         _, rs, *_ = sparse.step(action)
-        assert info["success"] and info["verdict"].success
+        assert info["success"] and dense.unwrapped.last_verdict.success
         assert rd == rs and -1.0 <= rd <= 0.0
         dense.reset(options={"instance": inst})
         _, rf, *_, info = dense.step(np.zeros(12, dtype=np.float32))
@@ -80,8 +86,9 @@ def test_dense_pays_a_smaller_overlap_more(upright_scene):
         p[-1, 0] = x
         env.reset(options={"instance": instance})
         _, reward, *_, info = env.step(placement_to_action(p, instance.shelf))
-        assert info["verdict"].kinds() == {"overlap"}
-        depths.append(info["verdict"].violations[0].amount)
+        verdict = env.unwrapped.last_verdict
+        assert verdict.kinds() == {"overlap"} and info["cost"] == verdict.cost
+        depths.append(verdict.violations[0].amount)
         rewards.append(reward)
     assert depths[0] < depths[1] < depths[2]
     assert rewards[0] > rewards[1] > rewards[2] > FAILURE_REWARD
@@ -103,7 +110,8 @@ def test_a_non_finite_action_pays_the_failure_reward_in_dense_mode():
     env = gym.make("BookPlace-v0", reward_mode="dense", action_mode="delta")
     env.reset(seed=0)
     _, reward, *_, info = env.step(np.full(12, np.nan, dtype=np.float32))
-    assert reward == FAILURE_REWARD and info["verdict"] is None and not info["success"]
+    assert reward == FAILURE_REWARD and env.unwrapped.last_verdict is None and not info["success"]
+    assert info["invalid_action"] and np.isnan(info["cost"]) and np.isnan(info["placement"]).all()
 
 
 def test_the_delta_zero_action_is_the_documented_default_placement(instances):
@@ -148,11 +156,21 @@ def test_a_delta_action_moves_by_the_documented_scale(instances):
         (
             {"reward_mode": "shaped"},
             ValueError,
-            r"reward_mode must be one of \('sparse', 'dense'\), got 'shaped'",
+            r"reward_mode must be one of \('sparse', 'dense', 'improvement'\), got 'shaped'",
         ),
         ({"action_mode": "relative"}, ValueError, r"action_mode must be one of .*absolute.*got 'relative'"),
-        ({"delta_scale": DeltaScale()}, ValueError, r"delta_scale applies to action_mode='delta' only"),
-        ({"action_mode": "delta", "delta_scale": (1, 1, 1)}, TypeError, r"delta_scale must be a DeltaScale"),
+        (
+            {"delta_scale": DeltaScale()},
+            ValueError,
+            r"delta_scale applies to action_mode='delta' or 'residual' only",
+        ),
+        ({"action_mode": "delta", "delta_scale": "2 1 0.02"}, TypeError, r"delta_scale must be a DeltaScale"),
+        (
+            {"action_mode": "delta", "delta_scale": (2, 1)},
+            ValueError,
+            r"delta_scale needs 3 numbers \(x_px, y_px, theta_rad\), got 2",
+        ),
+        ({"action_mode": "residual", "delta_scale": {"x": 1}}, ValueError, r"delta_scale has unknown field"),
     ],
 )
 def test_bad_kwargs_are_clear_errors(kwargs, error, match):
@@ -165,6 +183,11 @@ def test_a_bad_delta_scale_is_a_clear_error(bad):
     name = next(iter(bad))
     with pytest.raises(ValueError, match=rf"DeltaScale\.{name} must be a finite number > 0"):
         DeltaScale(**bad)
+
+
+def test_a_delta_scale_beyond_half_the_pose_limit_is_refused():
+    with pytest.raises(ValueError, match=r"DeltaScale\.y_px must be at most 5000 px"):
+        gym.make("BookPlace-v0", action_mode="residual", delta_scale=(1, 6000, 0.1))
 
 
 def test_make_vec_env_rejects_bad_arguments():
@@ -185,11 +208,12 @@ def _rewards_of_single_envs(n_envs, n_steps, action, **kwargs):
     return out
 
 
-@pytest.mark.parametrize("make", ["registered", "helper"])
+@pytest.mark.parametrize("make", ["registered", "registered sync", "registered async", "helper"])
 def test_no_step_of_a_vector_env_pays_a_spurious_reset_reward(make):
     kwargs = {"reward_mode": "dense"}
-    if make == "registered":
-        envs = gym.make_vec(bookshelf_env.VEC_ENV_ID, num_envs=2, **kwargs)
+    if make.startswith("registered"):
+        mode = {"vectorization_mode": make.split()[1]} if " " in make else {}
+        envs = gym.make_vec(bookshelf_env.VEC_ENV_ID, num_envs=2, **mode, **kwargs)
     else:
         envs = make_vec_env(2, **kwargs)
     action = np.zeros(12, dtype=np.float32)  # always a failure in absolute mode: never 0.0
@@ -218,26 +242,34 @@ def test_the_default_vector_autoreset_is_the_one_the_helper_avoids():
         envs.close()
 
 
-def test_the_rl_modes_benchmark_runs_and_writes_its_table(tmp_path, capsys):
-    pytest.importorskip("stable_baselines3")
-    from benchmarks.rl_modes import main
+def _rl_modes(*args: str) -> subprocess.CompletedProcess:
+    """benchmarks/rl_modes.py run as a user runs it (no test imports a benchmark)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "rl_modes.py"), *args],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done
 
-    rows = main(
-        ["--algos", "ppo", "--reward-modes", "dense", "--action-modes", "delta"]
-        + ["--timesteps", "64", "--n-eval", "2", "--out", str(tmp_path)]
-    )
-    assert [r["method"] for r in rows] == ["constructive", "delta zero action", "ppo"]
-    assert rows[0]["success_pct"] == 100.0
-    assert (tmp_path / "results.jsonl").read_text().count("\n") == 1
-    assert "| ppo | dense | delta |" in capsys.readouterr().out
+
+def test_the_rl_modes_benchmark_runs_and_writes_its_table(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    done = _rl_modes(
+        "--algos", "ppo", "--reward-modes", "dense", "--action-modes", "delta",
+        "--timesteps", "64", "--n-eval", "2", "--out", str(tmp_path),
+    )  # fmt: skip
+    rows = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert [r["method"] for r in rows] == ["ppo"]
+    assert "| constructive | — | — | — | — | 100 % |" in done.stdout
+    assert "| ppo | dense | delta |" in done.stdout
 
 
 def test_the_rl_modes_benchmark_passes_its_delta_scale_on(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from benchmarks.rl_modes import main
-
-    rows = main(
-        ["--algos", "ppo", "--reward-modes", "sparse", "--action-modes", "delta"]
-        + ["--delta-scale", "2", "1", "0.02", "--timesteps", "64", "--n-eval", "1", "--out", str(tmp_path)]
-    )
-    assert rows[-1]["delta_scale"] == str(DeltaScale(2.0, 1.0, 0.02))
+    _rl_modes(
+        "--algos", "ppo", "--reward-modes", "sparse", "--action-modes", "delta", "--delta-scale", "2", "1",
+        "0.02", "--timesteps", "64", "--n-eval", "1", "--out", str(tmp_path),
+    )  # fmt: skip
+    row = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[-1])
+    assert row["delta_scale"] == str(DeltaScale(2.0, 1.0, 0.02))

@@ -38,8 +38,8 @@ def test_rollouts_load_back_equal_to_the_env_and_the_actor(tmp_path):
     assert episode_seeds(ds).tolist() == seeds
     env = gym.make("BookPlace-v0")
     for seed, ep in zip(seeds, ds.iterate_episodes(), strict=True):
-        obs, info = env.reset(seed=seed)
-        action = constructive_actor(obs, info["instance"])
+        obs, _ = env.reset(seed=seed)
+        action = constructive_actor(obs, env.unwrapped.instance)
         _, reward, terminated, truncated, _ = env.step(action)
         np.testing.assert_array_equal(ep.observations, np.stack([obs, obs]))
         np.testing.assert_array_equal(ep.actions[0], action)
@@ -101,8 +101,8 @@ def test_infos_carry_cost_success_and_violations_equal_to_verify(tmp_path):
             "solver_status", "solver_objective", "solve_time_s", "fallback_stage", "seed",
         }  # fmt: skip
         assert len(ep.infos["success"]) == len(ep.observations) == 2  # the reset's entry, the step's
-        obs, info = env.reset(seed=seed)
-        inst = info["instance"]
+        env.reset(seed=seed)
+        inst = env.unwrapped.instance
         want = verify(inst, action_to_placement(ep.actions[0], inst.shelf, inst.n_books))
         assert got["success"] == want.success == (ep.rewards[0] > FAILURE_REWARD)
         assert got["cost"] == pytest.approx(want.cost, rel=1e-9, abs=1e-9)
@@ -190,8 +190,9 @@ def test_a_minari_round_trip_reads_every_info_field_back(tmp_path):
     assert [m["seed"] for m in meta] == seeds
     env = gym.make("BookPlace-v0")
     for k, (seed, ep, got) in enumerate(zip(seeds, ds.iterate_episodes(), episode_verdicts(ds), strict=True)):
-        obs, info = env.reset(seed=seed)
-        result = policy.results[float(info["instance"].theta[0])]
+        env.reset(seed=seed)
+        inst = env.unwrapped.instance
+        result = policy.results[float(inst.theta[0])]
         assert ep.infos["seed"].tolist() == [seed, seed] and got["seed"] == seed
         assert got["solver_claimed"] is (k % 2 == 0) == result.found
         assert got["solver_status"] == f"status {k}: ünïcode"
@@ -201,7 +202,6 @@ def test_a_minari_round_trip_reads_every_info_field_back(tmp_path):
             assert got["solver_objective"] == -1000.0 - k
         assert got["solve_time_s"] == 0.125 * (k + 1)
         assert got["fallback_stage"] == k
-        inst = info["instance"]
         want = verify(inst, action_to_placement(ep.actions[0], inst.shelf, inst.n_books))
         assert got["success"] == want.success and got["cost"] == pytest.approx(want.cost, abs=1e-9)
         assert got["objective"] == pytest.approx(want.objective, rel=1e-9)

@@ -1,8 +1,9 @@
 """The suites of the benchmark harness, one module each; importing this package registers them all.
 
-World: verify, generator, env, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm, admm_sweep, miqp,
-pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale, coco_levers, labels.
-Policies: route, model_timing, model_profiles, evaluate (a whole evaluate.py sweep).
+World: verify, generator, env, env_throughput, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm,
+admm_sweep, miqp, pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale,
+coco_levers, labels. Policies: route, model_timing, model_profiles, evaluate (a whole evaluate.py
+sweep).
 """
 
 from suites import (  # noqa: F401
@@ -13,6 +14,7 @@ from suites import (  # noqa: F401
     coco_scale,
     coco_step,
     env,
+    env_throughput,
     evaluate,
     exact,
     generator,

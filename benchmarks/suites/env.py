@@ -42,10 +42,10 @@ def run(args: Args) -> list[Row]:
         resets, steps, ok = [], [], 0
         for i in range(args.n):
             t0 = time.perf_counter()
-            _, info = env.reset(seed=args.seed + i)
+            env.reset(seed=args.seed + i)
             t1 = time.perf_counter()
             if kind == "constructive":
-                inst = info["instance"]
+                inst = env.unwrapped.instance
                 action = placement_to_action(constructive_placement(inst), inst.shelf)
             else:
                 action = env.action_space.sample()
