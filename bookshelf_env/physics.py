@@ -176,7 +176,7 @@ def checked_bodies(sizes: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np
     try:
         sizes = np.array(sizes, dtype=float)
         poses = np.array(poses, dtype=float)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise ValueError(f"book sizes and poses must be arrays of numbers: {e}") from None
     if sizes.ndim != 2 or sizes.shape[1:] != (2,) or poses.ndim != 2 or poses.shape[1:] != (3,):
         raise ValueError(f"sizes must be (B, 2) and poses (B, 3), got {sizes.shape} and {poses.shape}")

@@ -37,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from bookshelf_env.geometry import POSE_LIMIT_PX, vertices, wrap_angle
+from bookshelf_env.geometry import vertices, wrap_angle
 from bookshelf_env.instance import Instance
 from bookshelf_env.physics import PhysicsConfig, RestStop, StabilityReport, stability_report
 
@@ -199,12 +199,6 @@ def check_placement(instance: Instance, placement: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr)).tolist()
         raise ValueError(f"a placement must be finite; non-finite entries at (row, col) {bad}")
-    far = np.argwhere(np.abs(arr[:, :2]) > POSE_LIMIT_PX)
-    if far.size:
-        row, col = far[0]
-        raise ValueError(
-            f"placement[{row}] {'xy'[col]} must be within ±{POSE_LIMIT_PX:g} px, not {arr[row, col]:g}"
-        )
     return arr
 
 

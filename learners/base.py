@@ -129,14 +129,20 @@ def training_arrays(data: Any, target: str) -> tuple[np.ndarray, np.ndarray]:
     theta, values = np.asarray(theta, dtype=float), np.asarray(values, dtype=float)
     if len(values) != len(theta) or len(theta) == 0:
         raise ValueError(f"training data has {len(theta)} Θ rows and {len(values)} '{target}' rows")
-    if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(values))):
-        raise ValueError("training data holds NaN or inf")
+    for name, arr in (("theta", theta), (target, values)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(
+                f"training data's '{name}' holds NaN or inf (row {int(np.argwhere(~np.isfinite(arr))[0][0])})"
+            )
     return theta, values
 
 
 def check_theta(theta: np.ndarray, width: int) -> np.ndarray:
     """One Θ as a float vector of the width the learner was fitted on."""
-    arr = np.asarray(theta, dtype=float).reshape(-1)
+    try:
+        arr = np.asarray(theta, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise ValueError(f"Θ must be a vector of {width} numbers: {e}") from None
     if arr.size != width:
         raise ValueError(f"this learner was fitted on Θ of {width} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):

@@ -487,7 +487,12 @@ class BookshelfModel:
     # ---- numeric views ----
     def check_x(self, x: np.ndarray) -> np.ndarray:
         """x as a float vector of this model's layout; ValueError on a wrong shape, NaN or inf."""
-        x = np.asarray(x, dtype=float)
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise ValueError(
+                f"x must be a vector of {self.layout.n_vars} numbers, got {type(x).__name__}: {e}"
+            ) from None
         if x.shape != (self.layout.n_vars,):
             raise ValueError(
                 f"x must have shape ({self.layout.n_vars},) for N = {self.n_books}, got {x.shape}"

@@ -495,8 +495,13 @@ CLI_NAMES = ("--", "argument", "invalid choice", "usage", "GenerationConfig", "m
 @st.composite
 def physics_cases(draw):
     n = draw(st.integers(0, 9))
-    sizes = draw(st.lists(st.tuples(BOOK_SIZE, BOOK_SIZE), min_size=n, max_size=n))
-    pose = st.tuples(ANY_FLOAT, st.one_of(st.floats(0, 110), ANY_FLOAT), ANY_FLOAT)
+    if draw(st.booleans()):  # a scene the simulator must run
+        size = st.tuples(st.floats(10, 90), st.floats(10, 90))
+        pose = st.tuples(st.floats(-80, 80), st.floats(0, 110), st.floats(-4, 4))
+    else:
+        size = st.tuples(BOOK_SIZE, BOOK_SIZE)
+        pose = st.tuples(ANY_FLOAT, st.one_of(st.floats(0, 110), ANY_FLOAT), ANY_FLOAT)
+    sizes = draw(st.lists(size, min_size=n, max_size=n))
     poses = draw(st.lists(pose, min_size=n, max_size=n))
     if draw(st.integers(0, 9)) == 0:  # a shape of another kind
         poses = draw(st.one_of(JUNK, st.lists(JUNK, max_size=3)))
@@ -588,11 +593,11 @@ def policy_cases(draw):
     from bookplace import available_policies
 
     name = draw(st.one_of(st.sampled_from(available_policies()), st.text(max_size=6)))
-    n_books = draw(st.one_of(st.integers(-2, 10), JUNK))
+    n_books = draw(st.one_of(st.just(3), st.just(3), st.integers(-2, 10), JUNK))
     keys = st.sampled_from(["k", "rank_first", "mpcc_strategy", "time_limit", "bogus", "finish", "start"])
     values = st.one_of(st.integers(-3, 30), JUNK, st.sampled_from(["ipopt", "uno", "none"]))
-    options = draw(st.dictionaries(keys, values, max_size=2))
-    model = draw(st.sampled_from(["paper", "physical", "wobbly", None]))
+    options = draw(st.one_of(st.just({}), st.just({}), st.dictionaries(keys, values, max_size=2)))
+    model = draw(st.sampled_from(["paper", "physical", "wobbly", None, None]))
     obs = draw(st.sampled_from(["good", "nan", "short", "batch", "junk"]))
     return name, n_books, options, model, obs
 
@@ -630,10 +635,13 @@ def _fitted_knn(spec):
     if "knn" not in _CACHE:
         from learners.base import ArrayData
         from learners.knn import KNNConfig, KNNProposer
+        from solvers.model import BookshelfModel
 
         rng = np.random.default_rng(0)
         theta = np.tile(_instance().theta, (6, 1)) + rng.normal(0, 1, (6, 17))
-        data = ArrayData(theta=theta, x=rng.normal(size=(6, 87)), binaries=rng.integers(0, 2, (6, 130)))
+        x = np.tile(_solver("mpcc").solve(_instance(), "manual").x, (6, 1))  # a stored solution's layout
+        assert x.shape[1] == BookshelfModel(3).layout.n_vars
+        data = ArrayData(theta=theta, x=x, binaries=rng.integers(0, 2, (6, 130)))
         _CACHE["knn"] = KNNProposer(KNNConfig(target="x")).fit(data)
     stand_in = SimpleNamespace(member_x_=np.zeros((1, 1)))
     return _CACHE["knn"] if "knn_learner_x" in str(spec.learner) else stand_in
@@ -645,10 +653,12 @@ def _fitted_knn(spec):
 @st.composite
 def learner_cases(draw):
     rows = draw(st.integers(0, 8))
-    width = draw(st.sampled_from([17, 17, 12, 22, 0]))
-    row = st.lists(st.one_of(st.floats(-100, 100), ANY_FLOAT), min_size=width, max_size=width)
+    width = draw(st.sampled_from([17, 17, 17, 12, 22, 0]))
+    row = st.lists(st.floats(-100, 100), min_size=width, max_size=width)
     theta = draw(st.lists(row, min_size=rows, max_size=rows))
-    target = draw(st.sampled_from(["x", "binaries", "y"]))
+    for _ in range(draw(st.sampled_from([0, 0, 0, 1, 3])) if theta and width else 0):  # a few bad entries
+        theta[draw(st.integers(0, rows - 1))][draw(st.integers(0, width - 1))] = draw(ANY_FLOAT)
+    target = draw(st.sampled_from(["x", "x", "binaries", "y"]))
     k = draw(st.one_of(st.integers(-2, 12), JUNK))
     query = draw(st.sampled_from(["row", "nan", "short", "junk"]))
     artifact = draw(st.sampled_from(["save_load", "junk_meta", "none"]))

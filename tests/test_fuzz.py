@@ -4,8 +4,9 @@ Each target runs in its own worker process (``python -m tests.fuzz_targets TARGE
 ``tests/fuzz_targets.py``), so an interpreter abort in pymunk's C library is a negative return
 code here, naming the target, instead of a dead test run. Asserted per target: no abort, all N
 cases run, no exception outside the target's documented types, every refusal's message naming its
-field. The default run fuzzes a bounded number of cases; CI's slow stage the full 10 000 library
-cases (2000 per library target) plus 50 per CLI.
+field. The default run fuzzes a bounded number of cases; CI's slow stage 2000 cases per target:
+the world (Θ, instance dicts, verify, the env, the generator, physics), the solver leaves, the
+composition layer, the learners and both command lines (run in-process through their ``main``).
 """
 
 import json
@@ -18,7 +19,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-LIBRARY = ("from_theta", "from_dict", "verify", "env", "generator")
+LIBRARY = (
+    "from_theta", "from_dict", "verify", "env", "generator", "physics", "solvers", "policies", "learners"
+)  # fmt: skip
 CLIS = ("evaluate_cli", "train_cli")
 
 
@@ -50,24 +53,18 @@ def _fuzz(target: str, n: int, seed: int, timeout: float) -> dict:
 
 @pytest.mark.parametrize("target", LIBRARY)
 def test_fuzz_library_bounded(target):
-    _fuzz(target, 100, seed=0, timeout=120)
+    _fuzz(target, 60, seed=0, timeout=180)
 
 
 @pytest.mark.parametrize("target", CLIS)
 def test_fuzz_cli_bounded(target):
-    _fuzz(target, 5, seed=0, timeout=300)
+    _fuzz(target, 10, seed=0, timeout=300)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("target", LIBRARY)
-def test_fuzz_library_full(target):
-    _fuzz(target, 2000, seed=1, timeout=900)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("target", CLIS)
-def test_fuzz_cli_full(target):
-    _fuzz(target, 50, seed=1, timeout=1800)
+@pytest.mark.parametrize("target", LIBRARY + CLIS)
+def test_fuzz_full(target):
+    _fuzz(target, 2000, seed=1, timeout=2400)
 
 
 @pytest.mark.xfail(

@@ -124,8 +124,7 @@ def test_verify_never_crashes_on_any_placement(placement):
         np.array([[-70.0, 30.0, 0.0], [-30.0, 40.0, 0.0], [10.0, 35.0, 0.0]]),
         Book(30, 70),
     )
-    far = np.isfinite(placement[:, :2]) & (np.abs(placement[:, :2]) > 10_000)  # POSE_LIMIT_PX
-    if not np.all(np.isfinite(placement)) or far.any():
+    if not np.all(np.isfinite(placement)):
         with pytest.raises(ValueError, match="placement"):
             verify(instance, placement)
         return

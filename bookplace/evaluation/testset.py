@@ -46,7 +46,7 @@ def load_thetas(path: Path, n_books: int | None = None) -> np.ndarray:
             thetas = np.array(json.loads(path.read_text()), dtype=float)
         else:
             thetas = np.loadtxt(path, delimiter=",", ndmin=2)
-    except (OSError, ValueError, TypeError) as e:  # missing file, bad JSON/CSV/npy, ragged rows
+    except (OSError, ValueError, TypeError, EOFError) as e:  # missing, empty, bad JSON/CSV/npy, ragged
         raise InputError(f"--theta-file {path} cannot be read as rows of numbers: {e}") from None
     if thetas.ndim != 2 or (thetas.shape[1] - 2) % 5 or thetas.shape[1] < 7:
         raise InputError(f"--theta-file {path} must hold rows of 5N + 2 numbers, got shape {thetas.shape}")

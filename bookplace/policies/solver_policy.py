@@ -218,7 +218,10 @@ class SolverPolicy:
             ValueError: a malformed obs, an instance that does not match obs, or a manual guess
                 without ``instance``.
         """
-        arr = np.asarray(obs, dtype=float)
+        try:
+            arr = np.asarray(obs, dtype=float)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise ValueError(f"obs must be Θ, an array of numbers: {e}") from None
         batched = arr.ndim == 2
         rows = arr if batched else arr[None, :]
         if rows.ndim != 2:
