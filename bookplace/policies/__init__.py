@@ -7,32 +7,6 @@ their entries; :mod:`~bookplace.policies.composites` the composite solvers and p
 :mod:`~bookplace.policies.mpcc_strategies` the MPCC strategies; :mod:`~bookplace.policies.solver_policy`
 the :class:`SolverPolicy` that tries a proposer's candidates in order;
 :mod:`~bookplace.policies.best_of` the labeller from several starts; :mod:`~bookplace.policies.paper`
-the paper's Table I figures.
+the paper's Table I figures. The front door to them is the package :mod:`bookplace`
+(``from bookplace import make_policy``).
 """
-
-from bookplace.policies.registry import (
-    PolicySpec,
-    available_policies,
-    describe_policies,
-    fitted_learner,
-    learner_artifact,
-    make_learner,
-    make_policy,
-    policy_spec,
-    register_policy,
-)
-from bookplace.policies.solver_policy import SolverPolicy, result_action
-
-__all__ = [
-    "PolicySpec",
-    "SolverPolicy",
-    "available_policies",
-    "describe_policies",
-    "fitted_learner",
-    "learner_artifact",
-    "make_learner",
-    "make_policy",
-    "policy_spec",
-    "register_policy",
-    "result_action",
-]
