@@ -267,16 +267,19 @@ def test_a_huge_arrays_file_is_refused_before_it_is_read(tmp_path):
     assert time.perf_counter() - start < 1.0
 
 
-def test_a_member_that_unpacks_to_gigabytes_is_refused_before_it_is_unpacked(tmp_path):
+def test_a_member_that_unpacks_past_the_limit_is_refused_before_it_is_unpacked(tmp_path, monkeypatch):
+    """A deflated member may claim far more than its file: the unpacked sizes are summed from the
+    archive's directory first. The limit is lowered here (2 GiB in use) so the bomb stays small."""
     import zipfile
+
+    import learners.base
 
     KNNProposer().fit(_toy()).save(tmp_path / "a")
     arrays_file = tmp_path / "a" / ARRAYS_FILE
     with zipfile.ZipFile(arrays_file, "a", compression=zipfile.ZIP_DEFLATED) as z:
-        with z.open("bomb.npy", "w", force_zip64=True) as member:  # 3 GiB of zeros, deflated to ~3 MiB
-            block = bytes(1 << 24)
-            for _ in range(192):
-                member.write(block)
+        z.writestr("bomb.npy", bytes(64 << 20))  # 64 MiB of zeros, deflated to about 64 KiB
+    assert arrays_file.stat().st_size < 1 << 20
     _tamper(tmp_path / "a")  # the bomb kept, the checksum rewritten
-    with pytest.raises(ArtifactError, match="unpacks to 3.0 GiB"):
+    monkeypatch.setattr(learners.base, "MAX_ARTIFACT_BYTES", 32 << 20)
+    with pytest.raises(ArtifactError, match="unpacks to 0.1 GiB"):
         KNNProposer.load(tmp_path / "a")
