@@ -22,6 +22,7 @@ MPCC start won.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import subprocess
 import time
@@ -295,39 +296,61 @@ def _git_commit() -> str:
 
 
 def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[str, int, float]]:
+    """The shards' results as they come; a Ray cluster is joined (or a private one started) now,
+    before any progress is shown, so a cluster that cannot be reached is one message."""
     if config.backend == "ray":
-        try:
-            import ray
-        except ImportError as e:
-            raise ImportError(
-                "the ray backend needs Ray: pip install 'bookplace[cluster]' (or pip install ray)"
-            ) from e
-        started_here = not ray.is_initialized()
-        address = config.ray_address or os.environ.get("RAY_ADDRESS")
-        if started_here and address:  # a running cluster: num_cpus may not be given when joining one
-            ray.init(address=address, log_to_driver=False)
-        elif started_here:  # "local": a private instance, even when `ray start` runs on this machine
-            # (ray.init() would join that cluster and then refuse num_cpus)
-            ray.init(address="local", num_cpus=config.jobs, include_dashboard=False, log_to_driver=False)
-        try:
-            remote = ray.remote(num_cpus=1)(solve_shard)
-            pending = [remote.remote(job, config.miqp_time_limit) for job in todo]
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                yield ray.get(done[0])
-        finally:
-            if started_here:
-                ray.shutdown()
-        return
+        return _ray_results(config, todo, _join_ray(config))
     if config.jobs == 1:
-        for job in todo:
-            yield solve_shard(job, config.miqp_time_limit)
-        return
+        return (solve_shard(job, config.miqp_time_limit) for job in todo)
     from functools import partial
 
     from bookplace.workers import pool_map
 
-    yield from pool_map(partial(solve_shard, miqp_time_limit=config.miqp_time_limit), todo, config.jobs)
+    return pool_map(partial(solve_shard, miqp_time_limit=config.miqp_time_limit), todo, config.jobs)
+
+
+def _join_ray(config: GenerationConfig) -> bool:
+    """Join the cluster ``config`` names (or start a private one); whether this call started Ray."""
+    try:
+        import ray
+    except ImportError as e:
+        raise ImportError(
+            "the ray backend needs Ray: pip install 'bookplace[cluster]' (or pip install ray)"
+        ) from e
+    if ray.is_initialized():
+        return False
+    address = config.ray_address or os.environ.get("RAY_ADDRESS")
+    if address:  # a running cluster: num_cpus may not be given when joining one
+        try:
+            ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR)
+        except (ConnectionError, RuntimeError, ValueError) as e:
+            raise ValueError(f"cannot join the Ray cluster at {address!r}: {e}") from None
+    else:  # "local": a private instance, even when `ray start` runs on this machine
+        # (ray.init() would join that cluster and then refuse num_cpus)
+        ray.init(
+            address="local",
+            num_cpus=config.jobs,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.ERROR,
+        )
+    return True
+
+
+def _ray_results(
+    config: GenerationConfig, todo: list[ShardJob], started_here: bool
+) -> Iterator[tuple[str, int, float]]:
+    import ray
+
+    try:
+        remote = ray.remote(num_cpus=1)(solve_shard)
+        pending = [remote.remote(job, config.miqp_time_limit) for job in todo]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        if started_here:
+            ray.shutdown()
 
 
 def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
@@ -358,6 +381,7 @@ def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
     todo = pending if config.max_shards is None else pending[: config.max_shards]
     start = time.perf_counter()
     rows = 0
+    results = _run_jobs(config, todo)  # a cluster is joined here, before the bar
     bar = tqdm(
         total=config.n,
         initial=config.n - sum(j.count for j in pending),
@@ -366,7 +390,7 @@ def generate(config: GenerationConfig, directory: str | Path) -> dict[str, Any]:
         unit="inst",
     )
     with bar:
-        for name, count, _ in _run_jobs(config, todo):
+        for name, count, _ in results:
             status[name] = "done"
             rows += count
             bar.update(count)

@@ -410,6 +410,7 @@ class BookPlaceEnv(gym.Env):
             not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0
         ):
             raise ValueError(f"reset's seed must be None or an int >= 0, got {seed!r}")
+        seed = None if seed is None else int(seed)  # a numpy integer too (gymnasium takes Python ints only)
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - {"instance"}

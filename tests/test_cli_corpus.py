@@ -94,6 +94,7 @@ def _train_cases() -> list[list[str]]:
         cases += [["generate", flag, v] for v in values]
     cases += [
         ["generate", "--ray-address", "auto"], ["generate", "--backend", "ray", "--ray-address", ""],
+        ["generate", "--backend", "ray", "--ray-address", "127.0.0.1:1"],  # nobody listens there
         ["generate", "--out", "{d}/afile"], ["generate", "--out", "{d}/afile/sub"],
         ["generate", "--out", "/dev/null"], ["generate", "--out", "/proc/x"],
         ["fit", "--learner", "svm"], ["fit", "--target", "y"], ["fit", "--size", "0"], ["fit", "--size", "q"],

@@ -144,3 +144,12 @@ def test_vector_envs_reset_on_the_same_step(vectorization_mode):
             obs = new_obs
     finally:
         envs.close()
+
+
+def test_a_numpy_integer_seed_resets_as_its_python_int():
+    import gymnasium as gym
+
+    env = gym.make("BookPlace-v0")
+    first, _ = env.reset(seed=np.int64(5))
+    again, _ = env.reset(seed=5)
+    np.testing.assert_array_equal(first, again)
