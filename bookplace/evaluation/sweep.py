@@ -68,9 +68,9 @@ def policy_for(args: EvalConfig, method: str, size: int, identity: str):
         if spec.needs_data and args.learner_path is not None:
             learner = trained_learner(args, method)
         elif spec.needs_data:
-            # a cached artifact is loaded (an old pickle one refitted, never read); the training
-            # data are labelled only when a fit is needed
-            # the paper's MPCC labels keep the cache folder they always had; other labels get their own
+            # a cached artifact of these very training rows (its folder is named by their fingerprint)
+            # is loaded, an old pickle one refitted, never read; the paper's MPCC labels keep the
+            # cache folder they always had, other labels get their own
             root = args.data_dir / "learners" / ("" if args.label == "mpcc" else args.label)
             path = learner_cache(method, root, args.n_books, size, training_fingerprint(args, size))
             learner = fitted_learner(
