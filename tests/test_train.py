@@ -6,10 +6,16 @@ from bookplace.commands import train
 from learners.knn import KNNProposer
 
 
-def test_fit_writes_an_artifact_that_loads_and_refuses_another_n(tmp_path):
-    data = tmp_path / "data"
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    """A four-row dataset of this test's own: the commands' default --data is never read."""
+    data = tmp_path_factory.mktemp("train") / "data"
     assert train.main(["generate", "--n", "4", "--shard-size", "2", "--jobs", "1", "--no-progress",
                        "--out", str(data)]) == 0  # fmt: skip
+    return data
+
+
+def test_fit_writes_an_artifact_that_loads_and_refuses_another_n(tmp_path, data):
     out = tmp_path / "knn"
     assert train.main(["fit", "--learner", "knn", "--data", str(data), "--out", str(out)]) == 0
     rows = json.loads((out / "fit_args.json").read_text())["rows"]
@@ -21,12 +27,13 @@ def test_fit_writes_an_artifact_that_loads_and_refuses_another_n(tmp_path):
         KNNProposer.load(out, n_books=4)
 
 
-def test_fit_refuses_bad_arguments_with_a_message(tmp_path, capsys):
+def test_fit_refuses_bad_arguments_with_a_message(tmp_path, capsys, data):
     assert train.main(["fit", "--learner", "svm"]) == 2
     assert "--learner" in capsys.readouterr().err
     assert train.main(["fit", "--learner", "knn", "--epochs-this-call", "2"]) == 2
     assert "--epochs-this-call needs --learner coco" in capsys.readouterr().err
-    empty = ["--learner", "coco", "--epochs-this-call", "0", "--out", str(tmp_path / "none")]
+    empty = ["--learner", "coco", "--epochs-this-call", "0", "--data", str(data), "--out",
+             str(tmp_path / "none")]  # fmt: skip
     assert train.main(["fit", *empty]) == 2
     assert "holds none" in capsys.readouterr().err
 
