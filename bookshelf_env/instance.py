@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -79,15 +80,21 @@ class Instance:
         """N, the number of stored books."""
         return len(self.stored)
 
-    @property
+    # sizes and Θ are read on every candidate a solver tries: built once (the instance is frozen)
+    # and read-only, like stored_poses
+    @cached_property
     def sizes(self) -> np.ndarray:
         """(N+1, 2) widths and heights: stored books in index order, then the in-hand book."""
-        return np.array([(b.width, b.height) for b in (*self.stored, self.in_hand)])
+        sizes = np.array([(b.width, b.height) for b in (*self.stored, self.in_hand)])
+        sizes.setflags(write=False)
+        return sizes
 
-    @property
+    @cached_property
     def theta(self) -> np.ndarray:
         """Θ ∈ R^(5N+2), float64 (geometry.py gives the layout)."""
-        return pack_theta(self.sizes[:-1], self.stored_poses, self.sizes[-1])
+        theta = pack_theta(self.sizes[:-1], self.stored_poses, self.sizes[-1])
+        theta.setflags(write=False)
+        return theta
 
     @classmethod
     def from_theta(cls, theta: np.ndarray, shelf: Shelf | None = None) -> Instance:

@@ -207,15 +207,34 @@ class _Structure:
             [
                 jac_eq.get_nz(False, slice(None)),
                 jac_in.get_nz(False, slice(None)),
-                ca.substitute(g, u, zero),
-                ca.substitute(ca.gradient(f, u), u, zero),
+                ca.densify(ca.substitute(g, u, zero)),
+                ca.densify(ca.substitute(ca.gradient(f, u), u, zero)),
             ],
         )
+        # evaluated in place on numpy buffers: a plain call costs ~0.2 ms in conversions, this ~5 µs
+        self.w_in, self.theta_in = np.zeros(n_w), np.zeros(model.theta_size)
+        self.coef_out = [np.zeros(self.coefficients.nnz_out(i)) for i in range(4)]
+        self._buffer, self._evaluate = self.coefficients.buffer()
+        for i, arg in enumerate((self.w_in, self.theta_in)):
+            self._buffer.set_arg(i, memoryview(arg))
+        for i, res in enumerate(self.coef_out):
+            self._buffer.set_res(i, memoryview(res))
         self.A_eq, self.G = _csc(jac_eq.sparsity()), _csc(jac_in.sparsity())
         self.G_row = self.G.indices.copy()  # ineq-block row of each nonzero
         self.P_upper = sp.triu(sp.csc_matrix(ca.DM(hess).sparse()), format="csc")
         lbx, ubx = model.bounds()
         self.x_lb, self.x_ub = lbx[self.free], ubx[self.free]
+        # ---- what fix() reads: each body's mode binaries, and the edges of every pair's axes ----
+        self.mode_names = tuple(lay.modes(b) for b in range(nb))
+        self.mode_index = tuple(np.array([lay.z(b, m) for m in lay.modes(b)]) for b in range(nb))
+        self.axes = axis_candidates(self.pairs)
+
+    def coefficient_values(self, w: np.ndarray, theta: np.ndarray) -> list[np.ndarray]:
+        """``coefficients(w, Θ)`` as four arrays (the equality and inequality Jacobians' nonzeros,
+        g0, q), fresh copies."""
+        self.w_in[:], self.theta_in[:] = w, theta
+        self._evaluate()
+        return [out.copy() for out in self.coef_out]
 
 
 def _csc(sparsity: ca.Sparsity) -> sp.csc_matrix:
@@ -267,7 +286,7 @@ class ExactResolver:
         st = self._structure(instance)
         model, lay = st.model, st.model.layout
         x = model.check_x(guess)
-        modes, z = lay.strongest_modes(x)
+        modes, z = _strongest_modes(st, x)
         thetas, clipped = np.zeros(lay.n_bodies), []
         raw = np.arctan2(x[st.rot[:, 2]], x[st.rot[:, 0]])
         for b, mode in enumerate(modes):
@@ -303,9 +322,9 @@ class ExactResolver:
         source = self.settings.normals
         with np.errstate(all="ignore"):  # far-off guesses may overflow: non-finite axes are dropped
             own_verts = vertices(instance.sizes, np.column_stack([x[st.pos], thetas]))
-            mix = separating_axes(own_verts, st.pairs)
+            mix = separating_axes(own_verts, st.pairs, st.axes)
             if source == "vertices":
-                normals = separating_axes(x[st.vert], st.pairs)
+                normals = separating_axes(x[st.vert], st.pairs, st.axes)
             elif source == "guess":
                 a = x[st.normal]
                 norm = np.linalg.norm(a, axis=1, keepdims=True)
@@ -313,9 +332,8 @@ class ExactResolver:
             else:
                 normals = mix.copy()
         sources = [source] * len(st.pairs)
-        for j in range(len(st.pairs)):
-            if not np.all(np.isfinite(normals[j])):
-                normals[j], sources[j] = mix[j], "mix"
+        for j in np.nonzero(~np.isfinite(normals).all(axis=1))[0]:
+            normals[j], sources[j] = mix[j], "mix"
             if not np.all(np.isfinite(normals[j])):
                 normals[j], sources[j] = (1.0, 0.0), "default"
         if self.settings.lean_normals != "none":
@@ -387,7 +405,7 @@ class ExactResolver:
         x[st.rot] = np.column_stack([c, -s, s, c])
         x[st.normal] = fixed["normals"]
         x[lay.z_slice] = fixed["z"]
-        a_eq, a_in, g0, q = (np.asarray(v, dtype=float).ravel() for v in st.coefficients(x[st.fixed], theta))
+        a_eq, a_in, g0, q = st.coefficient_values(x[st.fixed], theta)
         # rows of modes that are off are dropped: kept in PIQP's pattern as 0 ≤ 1 (zero coefficients)
         active = gates_hold(st.gate_z, st.gate_req, fixed["z"])
         on = active[st.ineq_rows]
@@ -403,9 +421,10 @@ class ExactResolver:
         if finite:
             x[st.free] = u
             r = st.const_rows[active[st.const_rows]]
+            gu = G @ u
             rows = max(
                 np.max(np.abs(A_eq @ u - b_eq), initial=0.0),
-                np.max(np.maximum(h_l - G @ u, G @ u - h_u), initial=0.0),
+                np.max(np.maximum(h_l - gu, gu - h_u), initial=0.0),
                 np.max(np.maximum(st.lb[r] - g0[r], g0[r] - st.ub[r]), initial=0.0),
             )
             bounds = np.max(np.maximum(st.x_lb - u, u - st.x_ub), initial=0.0)
@@ -415,7 +434,7 @@ class ExactResolver:
         placement = objective = worst = None
         violations: dict[str, float] = {}
         if finite:
-            placement = model.placement(x)
+            placement = np.column_stack([x[st.pos], np.arctan2(x[st.rot[:, 2]], x[st.rot[:, 0]])])
             objective = float(model.objective(x, theta))
             worst = exact
             if self.settings.exact_violations:
@@ -512,35 +531,58 @@ def mode_angle_range(
     return ranges[mode]
 
 
-def separating_axes(verts: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+def _strongest_modes(st: _Structure, x: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:
+    """``Layout.strongest_modes`` on the structure's index arrays (the same picks, ties included)."""
+    z_start = st.model.layout.z_start
+    modes, z = [], np.zeros(st.model.layout.n_binaries)
+    for names, idx in zip(st.mode_names, st.mode_index, strict=True):
+        pick = int(np.argmax(x[idx]))
+        modes.append(names[pick])
+        z[idx[pick] - z_start] = 1.0
+    return tuple(modes), z
+
+
+def axis_candidates(pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`separating_axes`' 16 candidate axes of each pair, in its order (l's edge normals, their
+    negatives, r's, theirs), as (book, edge, sign) index arrays of shape (P, 16)."""
+    book = np.repeat(np.asarray(pairs), 8, axis=1)  # l eight times, then r
+    edge = np.broadcast_to(np.tile(np.arange(4), 4), book.shape)
+    sign = np.broadcast_to(np.repeat([1.0, -1.0, 1.0, -1.0], 4), book.shape)
+    return book, edge, sign
+
+
+def separating_axes(
+    verts: np.ndarray,
+    pairs: np.ndarray,
+    candidates: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """Unit normal a per pair (l, r) with the largest gap min aᵀv_r − max aᵀv_l over edge normals.
 
     The vectorised :func:`solvers.guesses.separating_line` (the same candidates in the same order:
     l's edge normals, their negatives, then r's): the gap is positive iff the convex polygons are
     disjoint, and overlapping ones get the axis of least penetration. Edges shorter than 1e-9 and
-    non-finite gaps are skipped; a pair with no candidate left gets NaN.
+    non-finite gaps are skipped; a pair with no candidate left gets NaN. Each book's edge normals
+    are computed once, then gathered per pair.
 
     Args:
         verts: (B, 4, 2) polygon corners per book.
         pairs: (P, 2) book indices (left, right).
+        candidates: :func:`axis_candidates` of ``pairs``, when the caller keeps it.
 
     Returns:
         (P, 2) normals.
     """
-    left, right = verts[pairs[:, 0]], verts[pairs[:, 1]]  # (P, 4, 2)
-    cands, valid = [], []
-    for poly in (left, right):
-        edges = np.roll(poly, -1, axis=1) - poly
-        normal = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
-        length = np.linalg.norm(normal, axis=-1, keepdims=True)
-        ok = length[..., 0] > _MIN_NORM
-        normal = normal / np.where(ok[..., None], length, 1.0)
-        cands += [normal, -normal]
-        valid += [ok, ok]
-    axes, ok = np.concatenate(cands, axis=1), np.concatenate(valid, axis=1)  # (P, 16, 2), (P, 16)
-    lo_right = np.einsum("pkd,pad->pka", right, axes).min(axis=1)
-    hi_left = np.einsum("pkd,pad->pka", left, axes).max(axis=1)
-    gap = np.where(ok & np.isfinite(lo_right - hi_left), lo_right - hi_left, -np.inf)
-    out = axes[np.arange(len(pairs)), np.argmax(gap, axis=1)].copy()
+    pairs = np.asarray(pairs)
+    book, edge, sign = candidates if candidates is not None else axis_candidates(pairs)
+    edges = verts[:, [1, 2, 3, 0]] - verts
+    normal = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    length = np.linalg.norm(normal, axis=-1, keepdims=True)
+    ok = length[..., 0] > _MIN_NORM
+    normal = normal / np.where(ok[..., None], length, 1.0)
+    axes, valid = sign[..., None] * normal[book, edge], ok[book, edge]  # (P, 16, 2), (P, 16)
+    lo_right = np.einsum("pkd,pad->pka", verts[pairs[:, 1]], axes).min(axis=1)
+    hi_left = np.einsum("pkd,pad->pka", verts[pairs[:, 0]], axes).max(axis=1)
+    gap = np.where(valid & np.isfinite(lo_right - hi_left), lo_right - hi_left, -np.inf)
+    out = axes[np.arange(len(pairs)), np.argmax(gap, axis=1)]
     out[~np.isfinite(gap.max(axis=1))] = np.nan
     return out

@@ -201,3 +201,65 @@ def test_far_off_guess_is_structurally_valid_and_returns_data(solved):
     r = ExactResolver().solve(inst, x)
     assert isinstance(r.found, bool) and r.status
     assert all(np.all(np.isfinite(a)) for a in r.extras["normals"])
+
+
+def test_the_coefficients_read_in_place_are_the_casadi_functions_own(solved):
+    """The re-solve evaluates its coefficient function on kept numpy buffers: the same numbers as
+    casadi's ordinary call, and fresh arrays each time (a later call does not overwrite them)."""
+    inst = solved[0][0]
+    st = ExactResolver()._structure(inst)
+    rng = np.random.default_rng(0)
+    first = None
+    for _ in range(5):
+        w, theta = rng.normal(size=st.w_in.size), inst.theta + rng.normal(size=inst.theta.size)
+        fast = st.coefficient_values(w, theta)
+        plain = [np.asarray(v, dtype=float).ravel() for v in st.coefficients(w, theta)]
+        for a, b in zip(fast, plain, strict=True):
+            np.testing.assert_array_equal(a, b)
+        first = first or (fast, [a.copy() for a in fast])
+    for kept, copy in zip(*first, strict=True):
+        np.testing.assert_array_equal(kept, copy)
+
+
+@pytest.mark.parametrize("n_bodies", [3, 4, 6])
+def test_separating_axes_finds_the_scalar_twins_gap_on_every_pair(n_bodies):
+    """``separating_axes`` (vectorised, each book's normals once) against ``guesses.separating_line``
+    (one pair at a time): the same largest gap on rotated rectangles, touching and overlapping ones."""
+    from bookshelf_env.geometry import vertices
+    from solvers.exact import axis_candidates, separating_axes
+    from solvers.guesses import separating_line
+
+    rng = np.random.default_rng(n_bodies)
+    pairs = np.array([(i, k) for i in range(n_bodies) for k in range(i + 1, n_bodies)])
+    for trial in range(200):
+        sizes = rng.uniform(10, 80, size=(n_bodies, 2))
+        angles = (
+            rng.choice([0.0, np.pi / 2, -np.pi / 2, 0.3], n_bodies)
+            if trial % 2
+            else rng.uniform(-1.6, 1.6, n_bodies)
+        )
+        poses = np.column_stack([rng.uniform(0, 200, n_bodies), rng.uniform(0, 60, n_bodies), angles])
+        verts = vertices(sizes, poses)
+        axes = separating_axes(verts, pairs, axis_candidates(pairs) if trial % 3 else None)
+        for (left, right), a in zip(pairs, axes, strict=True):
+            twin, _ = separating_line(verts[left], verts[right])
+            gap = (verts[right] @ a).min() - (verts[left] @ a).max()
+            assert gap == pytest.approx((verts[right] @ twin).min() - (verts[left] @ twin).max(), abs=1e-9)
+            assert np.linalg.norm(a) == pytest.approx(1.0)
+
+
+def test_the_strongest_modes_are_the_layouts_ties_included(solved):
+    from solvers.exact import _strongest_modes
+
+    inst = solved[0][0]
+    st = ExactResolver()._structure(inst)
+    lay = st.model.layout
+    rng = np.random.default_rng(1)
+    for trial in range(100):
+        x = rng.normal(size=lay.n_vars)
+        if trial % 2:
+            x[lay.z_slice] = rng.integers(0, 2, lay.n_binaries)  # ties: the first in mode order
+        modes, z = _strongest_modes(st, x)
+        ref_modes, ref_z = lay.strongest_modes(x)
+        assert modes == ref_modes
+        np.testing.assert_array_equal(z, ref_z)

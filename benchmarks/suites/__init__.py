@@ -2,8 +2,8 @@
 
 World: verify, generator, env, env_throughput, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm,
 admm_sweep, miqp, pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale,
-coco_levers, labels. Policies: route, model_timing, model_profiles, evaluate (a whole evaluate.py
-sweep).
+coco_levers, labels. Policies: route, query_ab (one policy in two checkouts, interleaved),
+model_timing, model_profiles, evaluate (a whole evaluate.py sweep).
 """
 
 from suites import (  # noqa: F401
@@ -26,6 +26,7 @@ from suites import (  # noqa: F401
     mpcc,
     mpcc_strategies,
     pinned_qp,
+    query_ab,
     route,
     ties,
     tolerances,
