@@ -470,7 +470,7 @@ class ExactResolver:
         key = shelf_key(instance)
         qp = self._solvers.get(key)
         if qp is None:
-            options: dict[str, Any] = {"compute_timings": True, "kkt_solver": self.settings.kkt_solver}
+            options: dict[str, Any] = {"kkt_solver": self.settings.kkt_solver}
             if self.settings.max_iter is not None:
                 options["max_iter"] = self.settings.max_iter
             qp = self._solvers[key] = PersistentPIQP(

@@ -263,7 +263,7 @@ class MIQPSolver:
         """Give SCIP a start: a pinned QP's full point when it is found, else the binaries alone."""
         m = h.m
         if qp is not None and qp.found and "relaxation" in qp.extras:
-            squares, sigma_val, products, omega_val = qp.extras["relaxation"]
+            squares, sigma_val, products, omega_val = qp.extras["relaxation"]()
             sol = m.createSol()
             for i, var in enumerate(h.xs):
                 m.setSolVal(sol, var, float(qp.x[i]))

@@ -11,6 +11,7 @@ given by its ``piqp.KKTSolver`` name). PIQP's own errors are raised as :class:`S
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -46,9 +47,14 @@ class PersistentPIQP:
         x_l: np.ndarray,
         x_u: np.ndarray,
     ) -> tuple[str, np.ndarray, float, int]:
-        """Solve with these values (P is the set-up's); status is PIQP's, lower case (``"solved"``)."""
+        """Solve with these values (P is the set-up's); status is PIQP's, lower case (``"solved"``).
+
+        The seconds are the wall time of PIQP's own calls (set-up or update, then solve), so that
+        they count whether or not PIQP's ``compute_timings`` is on, and its update as well.
+        """
         import piqp
 
+        began = time.perf_counter()
         try:
             solver = self._solver
             if solver is None:
@@ -65,8 +71,9 @@ class PersistentPIQP:
             else:
                 solver.update(c=q, A=A, b=b, G=G, h_l=h_l, h_u=h_u)
             status = solver.solve()
+            seconds = time.perf_counter() - began
             res = solver.result
         except (RuntimeError, ValueError, TypeError, AttributeError, KeyError) as e:
             raise SolverError(f"PIQP failed on {self.what} ({type(e).__name__}: {e})") from e
         name = str(status).split(".")[-1].lower().replace("piqp_", "")
-        return name, np.array(res.x), float(res.info.run_time), int(res.info.iter)
+        return name, np.array(res.x), seconds, int(res.info.iter)

@@ -29,6 +29,7 @@ PIQP ``eps_abs``, ``eps_rel``, ``max_iter``; qpsolvers keyword arguments of the 
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -151,11 +152,9 @@ class PinnedQP:
             )
         if not np.all((y == 0) | (y == 1)):
             raise ValueError("binaries must be 0/1")
-        lay = st.model.layout
         z = y[: st.bl.n_z].astype(float)
-        for b in range(lay.n_bodies):
-            if sum(z[lay.z(b, m) - lay.z_start] for m in lay.modes(b)) != 1:
-                return "invalid_modes"
+        if np.any(np.add.reduceat(z[st.mode_order], st.mode_starts) != 1):
+            return "invalid_modes"  # not exactly one mode per book
         lin_vals, consts, q, _ = self._theta_part(st, instance.theta)
         qsec = st.bl.sections(y)
         boxes = st.box_table[np.arange(len(st.box_vars)), qsec[st.box_group]]  # (n_box, 2)
@@ -271,7 +270,8 @@ class PinnedQP:
                 worst = worst_violation(violations)
         extras: dict[str, Any] = {"qp_residual": float(residual), "last_placement": placement, "u": u}
         if u is not None and np.all(np.isfinite(u)):
-            extras["relaxation"] = self.relaxation_point(st, d, u)
+            # only a MIQP start reads it (solvers.miqp): computed when asked, not on every candidate
+            extras["relaxation"] = functools.partial(self.relaxation_point, st, d, u)
         return SolveResult(
             found=bool(found),
             placement=placement if found else None,

@@ -19,6 +19,10 @@ class QPStructure:
     def __init__(self, model: BookshelfModel, grid: GridConfig, form: str = "corners") -> None:
         self.model, lay = model, model.layout
         self.bl = BinaryLayout(model, grid)
+        # each book's mode binaries (indices into z), book after book, for the one-mode-per-book check
+        groups = [[lay.z(b, m) - lay.z_start for m in lay.modes(b)] for b in range(lay.n_bodies)]
+        self.mode_order = np.concatenate(groups)
+        self.mode_starts = np.cumsum([0] + [len(g) for g in groups[:-1]])
         families = tuple(f for f in FAMILIES if f not in ("B", "D", "G"))  # B, D bounds; G checked
         rows = poly_rows(model, None, families)  # Θ symbolic: entries n_vars + k
         mono = bilinear_monomials(model, self.bl, rows)
