@@ -1,6 +1,6 @@
 """The benchmark harness, run for real at a tiny budget as a user runs it (``python benchmarks/run.py``,
-in a subprocess: no test imports a benchmark). Speed figures are printed by the harness, never
-asserted here."""
+in a subprocess: no test imports a suite, except the N sweep's pure growth fit). Speed figures are
+printed by the harness, never asserted here."""
 
 import json
 import os
@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,3 +136,38 @@ def test_the_exact_suite_runs_at_a_tiny_budget(tmp_path):
 def test_bad_suite_options_are_usage_errors():
     out = _run("verify", "--n", "0")
     assert out.returncode == 2 and "n >= 1" in out.stderr
+
+
+def test_query_ab_answers_every_query_on_both_sides_and_compares_them(tmp_path):
+    """This checkout against itself: the same verdicts and placements, a ratio, the profile parts."""
+    path = tmp_path / "ab.jsonl"
+    out = _run("query_ab", "--old", str(ROOT), "--method", "constructive", "--size", "0", "--n-test", "4",
+               "--out", str(path))  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = {(r["metric"], r["params"].get("code"), r["params"].get("part")): r["value"]
+            for r in _records(path) if r["kind"] == "row"}  # fmt: skip
+    assert rows[("verdicts_differ", None, None)] == 0
+    assert rows[("placement_max_diff", None, None)] == 0.0
+    assert rows[("n", "old", None)] == rows[("n", "new", None)] == 4
+    assert rows[("ratio_median", None, None)] > 0
+    parts = {"proposal", "solver_python", "backend", "verify", "other"}
+    assert {p for (m, c, p) in rows if m == "share" and c == "new"} == parts
+
+
+def test_query_ab_refuses_a_folder_that_is_no_checkout(tmp_path):
+    out = _run("query_ab", "--old", str(tmp_path), "--n-test", "1")
+    assert out.returncode == 2 and "--old must be a checkout" in out.stderr
+
+
+def test_the_n_sweep_fits_a_power_law_and_an_exponential_exactly():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from suites.n_sweep import growth
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    ns = [3, 4, 5, 6, 7, 8]
+    power = growth(ns, [2.0 * n**1.5 for n in ns])
+    assert power["power"] == pytest.approx(1.5) and power["power_r2"] == pytest.approx(1.0)
+    expo = growth(ns, [0.5 * np.exp(0.4 * n) for n in ns])
+    assert expo["exp"] == pytest.approx(0.4) and expo["exp_r2"] == pytest.approx(1.0)
+    assert expo["power_r2"] < 1.0

@@ -3,7 +3,7 @@
 World: verify, generator, env, env_throughput, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm,
 admm_sweep, miqp, pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale,
 coco_levers, labels. Policies: route, query_ab (one policy in two checkouts, interleaved),
-model_timing, model_profiles, evaluate (a whole evaluate.py sweep).
+model_timing, model_profiles, evaluate (a whole evaluate.py sweep), n_sweep (N = 3 … 8).
 """
 
 from suites import (  # noqa: F401
@@ -25,6 +25,7 @@ from suites import (  # noqa: F401
     model_timing,
     mpcc,
     mpcc_strategies,
+    n_sweep,
     pinned_qp,
     query_ab,
     route,
