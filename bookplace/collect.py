@@ -22,8 +22,6 @@ MPCC start won.
 from __future__ import annotations
 
 import json
-import logging
-import os
 import subprocess
 import time
 from collections.abc import Iterator
@@ -311,30 +309,9 @@ def _run_jobs(config: GenerationConfig, todo: list[ShardJob]) -> Iterator[tuple[
 
 def _join_ray(config: GenerationConfig) -> bool:
     """Join the cluster ``config`` names (or start a private one); whether this call started Ray."""
-    try:
-        import ray
-    except ImportError as e:
-        raise ImportError(
-            "the ray backend needs Ray: pip install 'bookplace[cluster]' (or pip install ray)"
-        ) from e
-    if ray.is_initialized():
-        return False
-    address = config.ray_address or os.environ.get("RAY_ADDRESS")
-    if address:  # a running cluster: num_cpus may not be given when joining one
-        try:
-            ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR)
-        except (ConnectionError, RuntimeError, ValueError) as e:
-            raise ValueError(f"cannot join the Ray cluster at {address!r}: {e}") from None
-    else:  # "local": a private instance, even when `ray start` runs on this machine
-        # (ray.init() would join that cluster and then refuse num_cpus)
-        ray.init(
-            address="local",
-            num_cpus=config.jobs,
-            include_dashboard=False,
-            log_to_driver=False,
-            logging_level=logging.ERROR,
-        )
-    return True
+    from bookplace.cluster import join_ray
+
+    return join_ray(config.ray_address, config.jobs)
 
 
 def _ray_results(

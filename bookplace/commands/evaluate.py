@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+from bookplace.cluster import ClusterError
 from bookplace.commands.flags import OneLineParser, add_dataclass_arguments, dataclass_values
 from bookplace.evaluation import QUICK_METHODS, EvalConfig, InputError, evaluate
 from bookplace.workers import WorkerError
@@ -129,6 +130,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(2) from None
     try:
         evaluate(args)
-    except (InputError, DatasetMismatchError, OSError, WorkerError) as e:  # bad input, a dead worker
+    except (InputError, DatasetMismatchError, OSError, WorkerError, ClusterError, ImportError) as e:
+        # bad input, a dead worker, a Ray cluster out of reach, no Ray
         print(f"evaluate.py: {e}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -12,6 +12,8 @@ from bookshelf_env import TEST_SEED_OFFSET, TOLERANCE_PRESETS, GeneratorConfig
 from learners.files import check_output_folder
 from solvers.model import MODEL_PROFILES
 
+BACKENDS = ("process", "ray")  # where the sweep's solves run; the records are the same
+
 # --quick runs these (every method a few minutes can afford); Bonmin and CoCo are left to full runs.
 QUICK_METHODS = (
     "constructive",
@@ -51,7 +53,21 @@ class EvalConfig:
     data_dir: Path = field(
         default=Path("runs/data"), metadata={"help": "cache of training data and learners"}
     )
-    jobs: int = field(default=1, metadata={"help": "worker processes"})
+    jobs: int = field(
+        default=1,
+        metadata={"help": "worker processes (--backend ray without --ray-address: the private Ray's CPUs)"},
+    )
+    backend: str = field(
+        default="process",
+        metadata={
+            "help": "process (worker processes on this machine) or ray (Ray tasks: a private Ray of --jobs "
+            "CPUs, or the cluster --ray-address names; needs the cluster extra). Same records either way"
+        },
+    )
+    ray_address: str | None = field(
+        default=None,
+        metadata={"help": "with --backend ray: auto or host:port joins a running cluster (ray start)"},
+    )
     quick: bool = field(
         default=False, metadata={"help": "20 instances, 100 training instances, the quick methods"}
     )
@@ -132,6 +148,12 @@ class EvalConfig:
         for flag, value in (("--n-test", self.n_test), ("--jobs", self.jobs)):
             if value < 1:
                 raise ValueError(f"{flag} must be >= 1, got {value}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"--backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.ray_address is not None and not self.ray_address:
+            raise ValueError("--ray-address must name a cluster (auto or host:port), got an empty string")
+        if self.ray_address is not None and self.backend != "ray":
+            raise ValueError(f"--ray-address {self.ray_address} needs --backend ray, got {self.backend!r}")
         if self.pictures < 0:
             raise ValueError(f"--pictures must be >= 0, got {self.pictures}")
         try:

@@ -65,6 +65,15 @@ def record_key(rec: dict) -> tuple:
     return (rec["method"], rec["data_size"], rec["seed"], rec.get("identity"))
 
 
+TIMING_KEYS = ("solve_time_s", "solver_time_s", "time_split_s")  # clock readings: differ run to run
+
+
+def untimed(rec: dict) -> dict:
+    """``rec`` without its clock readings (:data:`TIMING_KEYS`): what two runs of the same sweep,
+    on any backend, must agree on exactly."""
+    return {k: v for k, v in rec.items() if k not in TIMING_KEYS}
+
+
 RECORD_KEYS = (
     "method", "data_size", "seed", "n_books", "theta", "verified_success", "solver_success", "solve_time_s"
 )  # fmt: skip

@@ -2,6 +2,10 @@
 they come (a rerun resumes: a record is reused when its identity matches), then the summary table
 and the figures.
 
+The chunks run in this process (``jobs=1``), in worker processes (``jobs>1``), or as Ray tasks
+(``backend="ray"``: :mod:`bookplace.evaluation.distributed`); the records are the same, and only this
+process writes them.
+
 Success is never a solver's status: every record's ``verified_success`` comes from
 ``bookshelf_env.verify``.
 """
@@ -19,7 +23,10 @@ from typing import Any
 
 from tqdm import tqdm
 
+from bookplace.cluster import import_ray, join_ray
+from bookplace.evaluation.chunks import CHUNK, Job, learner_for, policy_for, run_chunk
 from bookplace.evaluation.config import EvalConfig
+from bookplace.evaluation.distributed import ray_chunks, worker_env
 from bookplace.evaluation.fidelity import README_END, README_START, write_fidelity
 from bookplace.evaluation.figures import write_plots
 from bookplace.evaluation.identity import (
@@ -28,84 +35,35 @@ from bookplace.evaluation.identity import (
     identity_hash,
     identity_inputs,
 )
-from bookplace.evaluation.records import InputError, load_done, record, record_key, reference_objectives
+from bookplace.evaluation.records import InputError, load_done, record_key, reference_objectives
 from bookplace.evaluation.report import write_report
 from bookplace.evaluation.tables import summarise, write_summary
 from bookplace.evaluation.testset import test_set
 from bookplace.evaluation.training import (
     artifact_meta,
     trained_learner,
-    training_data,
-    training_fingerprint,
 )
 from bookplace.policies.registry import (
-    PolicySpec,
-    add_spec,
     available_policies,
-    fitted_learner,
-    learner_cache,
-    make_policy,
     policy_spec,
-    takes_option,
 )
 from bookplace.workers import pool_map
-from bookshelf_env import Instance, Tolerances
+from bookshelf_env import Instance
 from learners.files import write_atomically
 
-CHUNK = 5  # instances per unit of work: the granularity of progress and of resuming
-# per process: each (method, size, run identity) is built once; the identity keeps a policy of
-# another N, training set, strategy, artifact or factory from being reused by a later call
-_POLICIES: dict[tuple[str, int, str], Any] = {}
 
+def run(args: EvalConfig, stats: dict[str, Any] | None = None) -> list[dict]:
+    """Evaluate every (method, size) on the test set, appending to results.jsonl as it goes.
 
-def policy_for(args: EvalConfig, method: str, size: int, identity: str):
-    """The method's policy for ``size``, built once per process and run ``identity`` (run_identity,
-    computed once by the caller); slow learners are cached on disk."""
-    spec = policy_spec(method)
-    key = (method, size, identity)
-    if key not in _POLICIES:
-        learner = None
-        if spec.needs_data and args.learner_path is not None:
-            learner = trained_learner(args, method)
-        elif spec.needs_data:
-            # a cached artifact of these very training rows (its folder is named by their fingerprint)
-            # is loaded, an old pickle one refitted, never read; the paper's MPCC labels keep the
-            # cache folder they always had, other labels get their own
-            root = args.data_dir / "learners" / ("" if args.label == "mpcc" else args.label)
-            path = learner_cache(method, root, args.n_books, size, training_fingerprint(args, size))
-            learner = fitted_learner(
-                method, lambda: training_data(args, size), path, n_books=args.n_books, refit_legacy=True
-            )
-        options = {}
-        if args.mpcc_strategy and takes_option(method, "mpcc_strategy"):
-            options["mpcc_strategy"] = args.mpcc_strategy
-        _POLICIES[key] = make_policy(
-            method, n_books=args.n_books, learner=learner, model=args.model, **options
-        )
-    return _POLICIES[key]
+    With ``backend="ray"`` the cluster is joined (or a private Ray started) first, before any
+    labelling or fitting, and the chunks run as Ray tasks; the driver alone writes the records.
+    ``stats``, when given, is filled with the Ray tasks' timings
+    (:func:`bookplace.evaluation.distributed.ray_chunks`).
 
-
-def _run_chunk(job: tuple[EvalConfig, PolicySpec, int, list[tuple[int, dict]], str]) -> list[dict]:
-    args, spec, size, items, identity = job
-    if spec.name not in available_policies():
-        add_spec(spec)  # a worker process learns an entry registered by import path in the parent
-    policy = policy_for(args, spec.name, size, identity)
-    tolerances = Tolerances.preset(args.env)
-    out = []
-    for seed, inst_dict in items:
-        inst = Instance.from_dict(inst_dict)
-        rec = record(spec.name, size, seed, inst, policy.solve(inst), spec.solver, tolerances)
-        if args.learner_path is not None and spec.needs_data:
-            rec["learner_path"] = str(args.learner_path)
-        label = args.label if spec.needs_data else None  # the training labels' source
-        out.append(
-            {**rec, "model": args.model, "env": env_id(args.env), "label": label, "identity": identity}
-        )
-    return out
-
-
-def run(args: EvalConfig) -> list[dict]:
-    """Evaluate every (method, size) on the test set, appending to results.jsonl as it goes."""
+    Raises:
+        bookplace.cluster.ClusterError: the Ray cluster cannot be joined, or a task was lost for good.
+        ImportError: ``backend="ray"`` without Ray (the ``cluster`` extra).
+    """
     methods = args.methods or tuple(available_policies())
     if args.learner_path is not None:
         for method in methods:
@@ -123,22 +81,40 @@ def run(args: EvalConfig) -> list[dict]:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(f"--out {args.out} cannot be made: {e.strerror or e}") from None
-    tests = test_set(args)  # a bad Θ file fails here, before any record is written
+    # the cluster is joined before anything is shown or labelled: one that cannot be reached is one line
+    started_ray = args.backend == "ray" and join_ray(args.ray_address, args.jobs, worker_env())
+    try:
+        tests = test_set(args)  # a bad Θ file fails here, before any record is written
+        return _sweep(args, methods, sizes, tests, stats)
+    finally:
+        if started_ray:
+            import_ray().shutdown()
+
+
+def _sweep(
+    args: EvalConfig,
+    methods: tuple[str, ...],
+    sizes: tuple[int, ...],
+    tests: list[tuple[int, Instance]],
+    stats: dict[str, Any] | None,
+) -> list[dict]:
     path = args.out / "results.jsonl"
     if args.overwrite and path.exists():
         path.unlink()
     done = load_done(path)
     # Rewrite what survived, so a torn line from an interrupted run cannot linger.
     write_atomically(path, "".join(json.dumps(r) + "\n" for r in done.values()))
-    jobs = []
+    jobs: list[Job] = []
+    learners: dict[tuple[str, int], Any] = {}  # the Ray backend's, fitted here once and shipped
     identities: dict[tuple[str, int], str] = {}
     known = load_identities(args.out)
     for method in methods:
         spec = policy_spec(method)
-        if args.jobs > 1 and not spec.portable:
+        if (args.jobs > 1 or args.backend == "ray") and not spec.portable:
             raise ValueError(
                 f"method {method!r} was registered with a factory worker processes cannot import: register "
-                "it by import path (register_policy(name, 'package.module:function')) or use --jobs 1"
+                "it by import path (register_policy(name, 'package.module:function')) or use --jobs 1 "
+                "with --backend process"
             )
         if spec.needs_before_scene and args.theta_file is not None:
             print(f"skipping {method}: it reads the before-scene, which a Θ file does not carry")
@@ -149,18 +125,29 @@ def run(args: EvalConfig) -> list[dict]:
             known[identity] = inputs
             report_stale(method, size, identity, inputs, done.values(), known)
             todo = [(s, i.to_dict()) for s, i in tests if (method, size, s, identity) not in done]
-            if todo and spec.needs_data and args.jobs > 1:
+            if todo and spec.needs_data and args.backend == "ray":
+                learners[(method, size)] = learner_for(args, method, size)  # fitted once, for every worker
+            elif todo and spec.needs_data and args.jobs > 1:
                 policy_for(args, method, size, identity)  # data and learners are made (and cached) once, here
             jobs += [(args, spec, size, todo[k : k + CHUNK], identity) for k in range(0, len(todo), CHUNK)]
     write_identities(args.out, known)
     total = sum(len(j[3]) for j in jobs)
+    if args.backend == "ray":
+        chunks = ray_chunks(jobs, learners, stats)
+    elif args.jobs == 1:
+        chunks = map(run_chunk, jobs)
+    else:
+        chunks = pool_map(run_chunk, jobs, args.jobs)
     with open(path, "a") as sink, tqdm(total=total, desc="evaluate", unit="solve") as bar:
-        chunks = map(_run_chunk, jobs) if args.jobs == 1 else pool_map(_run_chunk, jobs, args.jobs)
         for recs in chunks:
-            for rec in recs:
-                sink.write(json.dumps(rec) + "\n")
-                done[record_key(rec)] = rec
+            fresh = [r for r in recs if record_key(r) not in done]  # a chunk run twice counts once
+            # one write per chunk, flushed to the disk before it counts as done: a killed driver
+            # leaves at most a torn last line, which the next run drops and recomputes
+            sink.write("".join(json.dumps(rec) + "\n" for rec in fresh))
             sink.flush()
+            os.fsync(sink.fileno())
+            for rec in fresh:
+                done[record_key(rec)] = rec
             bar.update(len(recs))
     wanted = {s for s, _ in tests}
     return [
