@@ -97,6 +97,25 @@ def check_reachable(address: str, timeout_s: float = 5.0) -> None:
         ) from None
 
 
+def _tree(pgid: int) -> list[int]:
+    """The processes of group ``pgid`` and all their descendants (Linux: read from /proc)."""
+    parent, group = {}, {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # ended meanwhile
+        pid = int(stat.parent.name)
+        parent[pid], group[pid] = int(fields[1]), int(fields[2])
+    found = {pid for pid, g in group.items() if g == pgid}
+    grew = True
+    while grew:
+        more = {pid for pid, ppid in parent.items() if ppid in found} - found
+        found |= more
+        grew = bool(more)
+    return sorted(found)
+
+
 def free_port() -> int:
     """A TCP port nobody listens on now (the OS's choice)."""
     with socket.socket() as s:
@@ -185,12 +204,14 @@ class LocalCluster:
         return int(lines[-1]) if out.returncode == 0 and lines and lines[-1].isdigit() else 0
 
     def kill_node(self, index: int) -> None:
-        """SIGKILL every process of node ``index`` at once: the node is lost, as a machine that dies."""
+        """SIGKILL every process of node ``index`` at once (its group, and its Ray workers, which
+        start sessions of their own): the node is lost, as a machine that dies."""
         node = self.nodes[index]
-        try:
-            os.killpg(node.process.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+        for pid in _tree(node.process.pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
         node.process.wait(timeout=30)
 
     def stop(self) -> None:

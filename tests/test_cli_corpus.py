@@ -63,6 +63,7 @@ def _evaluate_cases() -> list[list[str]]:
         "--jobs": ["0", "-2", "two"], "--pictures": ["-1", "p"], "--sizes": ["0", "-5", "ten"],
         "--model": ["glued", ""], "--env": ["v9", ""], "--label": ["miqp", "worst", ""],
         "--mpcc-strategy": ["knitro", "uno_then"], "--methods": ["nope", "knn_mpcc nope"],
+        "--backend": ["slurm", ""],
     }.items():  # fmt: skip
         cases += [[flag, *v.split()] if v else [flag, v] for v in values]
     cases += [
@@ -77,6 +78,9 @@ def _evaluate_cases() -> list[list[str]]:
         ["--theta-file", "{d}/theta.txt"], ["--theta-file", "{d}/ragged.csv"],
         ["--theta-file", "{d}/wrong_n.json"], ["--theta-file", "{d}"], ["--reference", "{d}/nowhere"],
         ["--reference", "{d}/afile"], ["--readme", "{d}/afile"],
+        ["--ray-address", "auto"], ["--backend", "ray", "--ray-address", ""],
+        ["--backend", "ray", "--ray-address", "127.0.0.1:1"],  # nobody listens there
+        ["--backend", "ray", "--ray-address", "no-port"], ["--backend", "ray", "--ray-address", "ray://x:y"],
     ]  # fmt: skip
     crafted = [*CRAFTED, "torn_middle", "missing_theta", "empty", "folder"]
     cases += [["--summary-only", "--out", f"{{d}}/crafted/{name}"] for name in crafted]

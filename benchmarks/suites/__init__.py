@@ -3,7 +3,7 @@
 World: verify, generator, env, env_throughput, tolerances, ties. Solvers: mpcc, mpcc_strategies, admm,
 admm_sweep, miqp, pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale,
 coco_levers, labels. Policies: route, model_timing, model_profiles, evaluate (a whole evaluate.py
-sweep).
+sweep), ray_sweep (that sweep on Ray).
 """
 
 from suites import (  # noqa: F401
@@ -26,6 +26,7 @@ from suites import (  # noqa: F401
     mpcc,
     mpcc_strategies,
     pinned_qp,
+    ray_sweep,
     route,
     ties,
     tolerances,
