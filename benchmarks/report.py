@@ -52,6 +52,7 @@ class Method:
 
 
 W, S, L = "The world (BookPlace-v0, N = 3)", "Solver pieces", "Learners and labels"
+E = "The sweep (evaluate.py)"
 FIGURES = (
     Figure(W, "verify, default (geometry first, early stop): median / p90 per call", ("verify",),
            ("median", "p90"), "{0:.2f} / {1:.2f} ms CPU", {"way": "new"}),
@@ -105,6 +106,17 @@ FIGURES = (
            "{0:.2f} rows/s/core ({seeds} seeds)", {"label": "mpcc", "n_books": 3}),
     Figure(L, "labels, one process, N = 3: best of three starts", ("labels",), ("rows_per_s_per_core",),
            "{0:.2f} rows/s/core ({seeds} seeds)", {"label": "best", "n_books": 3}),
+    Figure(E, "evaluate.py --backend ray, knn_mpcc: records/s at 1 / 2 CPUs (a private Ray)", ("ray_sweep",),
+           (("records_per_s", {"cpus": 1}), ("records_per_s", {"cpus": 2})), "{0:.2f} / {1:.2f} records/s",
+           {"backend": "ray", "where": "local"}),
+    Figure(E, "the same: share of the CPUs' time outside the solves, 1 / 2 CPUs", ("ray_sweep",),
+           (("outside_solves", {"cpus": 1}), ("outside_solves", {"cpus": 2})), "{0:.0%} / {1:.0%}",
+           {"backend": "ray", "where": "local"}),
+    Figure(E, "Ray's records equal to the process backend's, every non-timing field (1 worker)",
+           ("ray_sweep",), ("equal_to_process_1", "records"), "{0:.0f} of {1:.0f} ({methods})",
+           {"backend": "ray", "cpus": 1}),
+    Figure(E, "two ray-start nodes, one killed mid-sweep, then a resume: records, duplicated, missing",
+           ("ray_sweep",), ("records_after_resume", "duplicates", "missing"), "{0:.0f}, {1:.0f}, {2:.0f}"),
 )  # fmt: skip
 METHODS = (
     Method("constructive", 0),

@@ -123,8 +123,8 @@ def labelled(tmp_path_factory):
 def test_a_private_ray_writes_the_process_backends_records_building_each_policy_once_per_worker(labelled):
     """One Ray CPU: the one worker solves the chunks in the order the process backend's one process
     does, so every non-timing field is equal. (With more workers either backend's kept PIQP solvers
-    see other instances before a given one: placements of the exact re-solve then differ in the
-    ninth digit, :func:`_close`.)"""
+    see other instances before a given one: placements of the exact re-solve then may differ by
+    less than 1e-6 px, :func:`_close`.)"""
     pytest.importorskip("ray")
     from bookplace.evaluation.sweep import run
 

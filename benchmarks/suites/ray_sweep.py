@@ -120,6 +120,12 @@ def _command(args: Args, out: str, address: str) -> list[str]:
             "--out", str(args.folder / out), "--backend", "ray", "--ray-address", address]  # fmt: skip
 
 
+def _said(stderr: str) -> str:
+    """The driver's own message lines (``evaluate.py: ...``), without its progress bars."""
+    lines = stderr.replace("\r", "\n").splitlines()
+    return " ".join(line for line in lines if line.startswith("evaluate.py:"))
+
+
 def _lost_node(args: Args, cluster: Any, reference: dict) -> list[Row]:
     """Sweep on the cluster, SIGKILL node 1 once ``kill_after`` records are written, let the driver
     end, resume; every record must be there once."""
@@ -139,7 +145,7 @@ def _lost_node(args: Args, cluster: Any, reference: dict) -> list[Row]:
     same, worst = _compare(reference, recs)
     return [
         Row("records_at_kill", at_kill, "", p),
-        Row("driver_exit_after_kill", proc.returncode, "", {**p, "stderr": err.strip()[-200:]}),
+        Row("driver_exit_after_kill", proc.returncode, "", {**p, "said": _said(err)}),
         Row("records_before_resume", len(before), "", p),
         Row("resume_exit", resumed.returncode, "", p),
         Row("resume_kept_prefix", int(after[: len(before)] == before), "bool", p),
