@@ -91,8 +91,10 @@ def vertices(sizes: np.ndarray, poses: np.ndarray) -> np.ndarray:
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     half = sizes / 2
     offsets = _CORNER_SIGNS[None, :, :] * half[:, None, :]  # (B, 4, 2) body frame
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (B, 2, 2)
+    rot = np.empty((len(poses), 2, 2))  # rows (c, -s), (s, c), filled without np.stack's overhead
+    rot[:, 0, 0] = rot[:, 1, 1] = np.cos(poses[:, 2])
+    rot[:, 1, 0] = np.sin(poses[:, 2])
+    np.negative(rot[:, 1, 0], out=rot[:, 0, 1])
     return poses[:, None, :2] + np.einsum("bij,bkj->bki", rot, offsets)
 
 

@@ -3,9 +3,12 @@
 This is the only module that imports pymunk. The world lives in the optimisation frame (y up,
 origin on the floor's centre), so no coordinate conversion is needed: gravity points to -y.
 
-The stability test steps chipmunk directly and reads the books' states in one C call per frame
-(pymunk's own batch iterator), so that it can stop early at rest (:class:`RestStop`) cheaply; both
-are checked bitwise against pymunk's Python API (tests/test_fast_verify.py).
+The stability test (:func:`stability_report`) builds its world with chipmunk's C API alone
+(:class:`_Scene`: the C calls :class:`ShelfWorld` makes through pymunk, without pymunk's Python
+objects, so a fresh world per check costs a tenth of a ``ShelfWorld``), steps chipmunk directly and
+reads the books' states in one C call per frame (pymunk's own batch iterator), so that it can stop
+early at rest (:class:`RestStop`) cheaply; all of it is checked bitwise against ``ShelfWorld`` and
+pymunk's Python API (tests/test_fast_verify.py, tests/test_verify_speed.py).
 
 The simulator settings are part of the environment's version: "stable" means stable under exactly
 these settings. They follow the paper's generator (formulation.md §2): gravity 1000 px/s², book
@@ -196,6 +199,31 @@ def checked_bodies(sizes: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np
     return sizes, poses
 
 
+def _checked_quickly(sizes: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`checked_bodies`, with its per-book tests done on whole arrays when every book passes."""
+    lo, hi = BOOK_SIZE_RANGE_PX
+    try:
+        s, p = np.array(sizes, dtype=float), np.array(poses, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return checked_bodies(sizes, poses)
+    if not (
+        s.ndim == 2
+        and s.shape[1] == 2
+        and p.ndim == 2
+        and p.shape[1] == 3
+        and 0 < len(s) == len(p)
+        and np.isfinite(s).all()
+        and np.isfinite(p).all()
+        and ((s >= lo) & (s <= hi)).all()
+        and np.abs(p[:, :2]).max() <= POSE_LIMIT_PX
+    ):
+        return checked_bodies(sizes, poses)  # which says what is wrong
+    turned = np.abs(p[:, 2]) > np.pi
+    if turned.any():
+        p[turned, 2] = (p[turned, 2] + np.pi) % (2 * np.pi) - np.pi
+    return s, p
+
+
 class ShelfWorld:
     """A pymunk space with the shelf's walls and floor and one dynamic body per book.
 
@@ -341,6 +369,150 @@ class _StateReader:
         return self._view
 
 
+_IDENTITY = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)  # cpTransform a, b, c, d, tx, ty: pymunk's Transform.identity()
+
+
+class _Scene:
+    """The world of :class:`ShelfWorld`, built with chipmunk's C API alone, for the stability test.
+
+    ``ShelfWorld`` spends most of its construction in pymunk's Python objects (bodies, shapes,
+    handles, weak references) and its end in pymunk's shape query; this makes the same C calls with
+    the same numbers in the same order (space settings, the static body and its three boxes, then
+    per book ``cpMomentForPoly``, ``cpBodyNew``, position, angle, ``cpPolyShapeNew``, friction, add),
+    so chipmunk holds the same world bit for bit; a new one per check, so no state is carried from
+    one check to the next. It owns its C objects and frees them on ``close`` (a context manager).
+    The state is read as :class:`_StateReader` reads it, in one batched call.
+    """
+
+    _FIELDS = _StateReader._FIELDS.value
+    _layout_checked = False
+
+    def __init__(self, shelf: Shelf, sizes: np.ndarray, poses: np.ndarray, config: PhysicsConfig) -> None:
+        """``sizes`` and ``poses`` as :func:`checked_bodies` returns them."""
+        cp, cfg = _chipmunk, config
+        self.config = config
+        self._bodies: list = []  # in the space, to remove and free (the static body first)
+        self._shapes: list = []
+        self.space = cp.cpSpaceNew()
+        try:
+            self._build(shelf, sizes, poses, cfg)
+        except BaseException:
+            self.close()
+            raise
+        r = cfg.corner_radius
+        self.core_half = sizes / 2 - r  # (B, 2) px, as ShelfWorld's columns
+        n = len(sizes)
+        # Room for every body (the books and the static body) and more: the iterator grows an array
+        # one slot before it is full, and a grown array would move under the view.
+        self._floats = cp.pmFloatArrayNew(6 * (n + 4))
+        self._ints = cp.pmIntArrayNew(n + 4)
+        self._data = _ffi.new("pmBatchedData *")
+        self._data.floatArray, self._data.intArray = self._floats, self._ints
+        self._data.fields = self._FIELDS
+        self._each = _ffi.addressof(cp, "pmSpaceBodyGetIteratorFuncBatched")
+        buffer = _ffi.buffer(self._floats.arr, _ffi.sizeof("cpFloat") * 6 * n)
+        self._view = np.frombuffer(buffer, dtype=float).reshape(n, 6)
+        if not _Scene._layout_checked:  # chipmunk's body order and pymunk's packing, once per process
+            self._check_layout()
+
+    def _build(self, shelf: Shelf, sizes: np.ndarray, poses: np.ndarray, cfg: PhysicsConfig) -> None:
+        cp, space = _chipmunk, self.space
+        if not cp.cpSpaceSetContactSolver(space, cp.CP_CONTACT_SOLVER_BASELINE):
+            raise RuntimeError("chipmunk could not select its baseline contact solver")
+        cp.cpSpaceSetIterations(space, cfg.iterations)
+        cp.cpSpaceSetGravity(space, (0.0, -cfg.gravity))
+        cp.cpSpaceSetSleepTimeThreshold(space, float("inf"))
+        static = cp.cpBodyNewStatic()
+        cp.cpSpaceAddBody(space, static)
+        self._bodies.append(static)
+        t = cfg.wall_thickness
+        for x0, x1, y0, y1 in (
+            (shelf.left - t, shelf.right + t, -t, 0.0),  # the floor
+            (shelf.left - t, shelf.left, 0.0, shelf.height),
+            (shelf.right, shelf.right + t, 0.0, shelf.height),
+        ):
+            box = cp.cpPolyShapeNew(static, 4, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)], _IDENTITY, 0.0)
+            cp.cpShapeSetFriction(box, cfg.wall_friction)
+            cp.cpShapeSetElasticity(box, cfg.wall_elasticity)
+            cp.cpSpaceAddShape(space, box)
+            self._shapes.append(box)
+        self._floor = self._shapes[0]
+        self._books: list = []
+        r, m = cfg.corner_radius, cfg.book_mass
+        for (w, h), (x, y, theta) in zip(sizes.tolist(), poses.tolist(), strict=True):
+            hw, hh = w / 2 - r, h / 2 - r
+            core = [(hw, hh), (hw, -hh), (-hw, -hh), (-hw, hh)]
+            body = cp.cpBodyNew(m, cp.cpMomentForPoly(m, 4, core, (0.0, 0.0), r))
+            cp.cpBodySetPosition(body, (x, y))
+            cp.cpBodySetAngle(body, theta)
+            shape = cp.cpPolyShapeNew(body, 4, core, _IDENTITY, r)
+            cp.cpShapeSetFriction(shape, cfg.book_friction)
+            cp.cpSpaceAddBody(space, body)
+            self._bodies.append(body)
+            cp.cpSpaceAddShape(space, shape)
+            self._shapes.append(shape)
+            self._books.append(shape)
+
+    def _check_layout(self) -> None:
+        cp = _chipmunk
+        expected = []
+        for body in self._bodies[1:]:
+            p, v = cp.cpBodyGetPosition(body), cp.cpBodyGetVelocity(body)
+            expected.append((cp.cpBodyGetAngle(body), p.x, p.y, v.x, v.y, cp.cpBodyGetAngularVelocity(body)))
+        address = self._floats.arr
+        assert np.array_equal(self.read(), np.array(expected).reshape(-1, 6)), "batch layout changed"
+        assert self._floats.arr == address, "the batch array moved"
+        _Scene._layout_checked = True
+
+    def __enter__(self) -> _Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Free every C object (as pymunk does: shapes and bodies out of the space, then all freed)."""
+        cp, space = _chipmunk, self.space
+        if space is None:
+            return
+        self.space = None
+        for shape in self._shapes:
+            cp.cpSpaceRemoveShape(space, shape)
+        for body in self._bodies:
+            cp.cpSpaceRemoveBody(space, body)
+        cp.cpSpaceFree(space)
+        for shape in self._shapes:
+            cp.cpShapeFree(shape)
+        for body in self._bodies:
+            cp.cpBodyFree(body)
+        self._shapes, self._bodies, self._books = [], [], []
+        if getattr(self, "_floats", None) is not None:
+            self._view = None
+            cp.pmFloatArrayFree(self._floats)
+            cp.pmIntArrayFree(self._ints)
+            self._floats = self._ints = None
+
+    def read(self) -> np.ndarray:
+        """The current (B, 6) state θ, x, y, vx, vy, ω: a view, overwritten by the next read."""
+        self._floats.num = self._ints.num = 0
+        _chipmunk.cpSpaceEachBody(self.space, self._each, self._data)
+        return self._view
+
+    def on_floor(self) -> np.ndarray:
+        """(B,) whether each book has a contact point with the floor: ``ShelfWorld.on_floor``'s query
+        (``cpSpaceShapeQuery`` collides a shape with each one whose bounding box meets its own)."""
+        cp, floor = _chipmunk, self._floor
+        floor_bb = cp.cpShapeGetBB(floor)
+        return np.array(
+            [
+                bool(cp.cpBBIntersects(cp.cpShapeCacheBB(shape), floor_bb))
+                and cp.cpShapesCollide(shape, floor).count > 0
+                for shape in self._books
+            ],
+            dtype=bool,
+        )
+
+
 def settle(
     world: ShelfWorld,
     max_time: float = 5.0,
@@ -374,75 +546,86 @@ def stability_report(
     """Build a fresh world at ``poses``, let it run ``duration`` s, and measure what moved.
 
     With ``stop`` the run may end early at rest (see :class:`RestStop`); without it every frame is
-    simulated. The steps are the same either way: pymunk's ``Space.step`` is called once and then
-    chipmunk's ``cpSpaceStep`` directly, which is what ``Space.step`` does without its Python
-    bookkeeping (no callbacks or deferred additions exist here), so the physics is bitwise the
-    same as frame-by-frame ``ShelfWorld.step_frame``.
+    simulated. The world is a :class:`_Scene`: the chipmunk space :class:`ShelfWorld` builds, made
+    by the same C calls without pymunk's Python objects, and stepped by ``cpSpaceStep`` directly,
+    which is what ``Space.step`` does without its Python bookkeeping (no callbacks or deferred
+    additions exist here); so the physics is bitwise that of frame-by-frame
+    ``ShelfWorld.step_frame`` (tests/test_fast_verify.py, tests/test_verify_speed.py).
     """
-    world = ShelfWorld(shelf, sizes, poses, config)
-    cfg = world.config
+    cfg = config or PhysicsConfig()
+    if not isinstance(cfg, PhysicsConfig):
+        raise ValueError(f"ShelfWorld.config must be a PhysicsConfig, got {config!r}")
+    if not isinstance(shelf, Shelf):
+        raise ValueError(f"ShelfWorld.shelf must be a Shelf, got {shelf!r}")
+    sizes, poses = _checked_quickly(sizes, poses)
     frames = int(round(duration / cfg.frame_dt))
-    h = cfg.frame_dt / cfg.substeps
-    start = world.state()
-    done = _run(world, frames, h, start, stop)
-    final = world.state() if done else start
+    with _Scene(shelf, sizes, poses, cfg) as scene:
+        start = scene.read().copy()
+        done = _run(scene, frames, cfg.frame_dt / cfg.substeps, start, stop)
+        final = scene.read().copy() if done else start
+        on_floor = scene.on_floor()
     displacement = np.linalg.norm(final[:, 1:3] - start[:, 1:3], axis=1)
     rotation = np.abs(final[:, 0] - start[:, 0])
-    return StabilityReport(displacement, rotation, world.on_floor(), final[:, [1, 2, 0]], done)
+    return StabilityReport(displacement, rotation, on_floor, final[:, [1, 2, 0]], done)
 
 
-def _run(world: ShelfWorld, frames: int, h: float, start: np.ndarray, stop: RestStop | None) -> int:
-    """Step ``world`` up to ``frames`` frames of ``substeps`` steps of ``h``; return frames done."""
+def _run(scene: _Scene, frames: int, h: float, start: np.ndarray, stop: RestStop | None) -> int:
+    """Step ``scene`` up to ``frames`` frames of ``substeps`` steps of ``h``; return frames done.
+
+    The rest test's arithmetic is that of bc168af (tests/reference_verify.py), with fewer numpy calls
+    per frame: the per-book comparisons on a few floats are done in Python, which compares alike.
+    """
     if frames == 0:
         return 0
-    substeps = world.config.substeps
-    space, raw = world.space, world.space._space
-    step = _chipmunk.cpSpaceStep
-    space.step(h)  # once through pymunk: it checks every dynamic body's mass and moment
-    for _ in range(substeps - 1):
+    cfg = scene.config
+    substeps = cfg.substeps
+    raw, step = scene.space, _chipmunk.cpSpaceStep
+    for _ in range(substeps):
         step(raw, h)
     if stop is None:
         for _ in range((frames - 1) * substeps):
             step(raw, h)
         return frames
-    cfg = world.config
+    n = len(start)
+    if stop.displacement_limits and len(stop.displacement_limits) != n:
+        raise ValueError(
+            f"RestStop.displacement_limits has {len(stop.displacement_limits)} entries, for {n} books"
+        )
+    radius = np.hypot(scene.core_half[:, 0], scene.core_half[:, 1]) + cfg.corner_radius  # (B,) px
     # change = |state - previous| * weight, per column θ, x, y, vx, vy, ω: the pose change over the
     # frame in px (rotation at the corners), and the stored velocity times the frame time.
-    radius = np.hypot(world._core_half[:, 0], world._core_half[:, 1]) + cfg.corner_radius  # (B,) px
-    ones = np.ones_like(radius)
-    weight = np.column_stack(
-        [radius, ones, ones, cfg.frame_dt * ones, cfg.frame_dt * ones, cfg.frame_dt * radius]
-    )
-    if stop.displacement_limits and len(stop.displacement_limits) != len(radius):
-        raise ValueError(
-            f"RestStop.displacement_limits has {len(stop.displacement_limits)} entries, "
-            f"for {len(radius)} books"
-        )
-    limits = (
-        stop.max_rotation_rad,
-        np.array(stop.displacement_limits) if stop.displacement_limits else stop.max_displacement_px,
-    )
-    recent = np.zeros((stop.rest_frames, len(radius), 3))  # pose changes of the last frames at rest
+    weight = np.empty_like(start)
+    weight[:, 0] = radius
+    weight[:, 1:3] = 1.0
+    weight[:, 3:5] = cfg.frame_dt
+    weight[:, 5] = cfg.frame_dt * radius
+    limits = (stop.max_rotation_rad, list(stop.displacement_limits or [stop.max_displacement_px] * n))
+    rest_px, still_px, rest_frames = stop.rest_px, stop.still_px, stop.rest_frames
+    radii = radius.tolist()
+    recent = np.zeros((rest_frames, n, 3))  # pose changes of the last frames at rest
     previous = np.zeros_like(start)  # its velocity columns stay 0
     previous[:, :3] = start[:, :3]
     change = np.empty_like(start)
-    read = world.reader().read
-    at_rest, last = 0, np.full_like(radius, np.inf)  # last: per-book change of the previous frame at rest
+    subtract, absolute, multiply = np.subtract, np.abs, np.multiply
+    read = scene.read
+    at_rest, last = 0, [np.inf] * n  # last: per-book change of the previous frame at rest
     for frame in range(1, frames):
         now = read()
-        np.subtract(now, previous, out=change)
-        np.abs(change, out=change)
-        change *= weight
-        if change.max() < stop.rest_px:
-            per_book = change.max(axis=1)
+        subtract(now, previous, out=change)
+        absolute(change, out=change)
+        multiply(change, weight, out=change)
+        if change.max() < rest_px:
+            per_book = change.max(axis=1).tolist()
             # A book speeding up is not at rest (one creeping off a balance accelerates from rest):
             # its frame starts a new count.
-            growing = at_rest > 0 and bool((per_book > np.maximum(last, stop.still_px)).any())
+            growing = at_rest > 0 and any(
+                d > (b if b > still_px else still_px) for d, b in zip(per_book, last, strict=True)
+            )
             at_rest = 1 if growing else at_rest + 1
             last = per_book
-            recent[frame % stop.rest_frames] = change[:, :3]
-            if at_rest >= stop.rest_frames and _clear_of_limits(
-                world, start, now, radius, limits, recent.max(axis=0), frames - frame, stop
+            recent[frame % rest_frames] = change[:, :3]
+            if at_rest >= rest_frames and _clear_of_limits(
+                scene, start, now, radii, limits, recent.max(axis=0), frames - frame, stop
             ):
                 return frame
         else:
@@ -454,33 +637,44 @@ def _run(world: ShelfWorld, frames: int, h: float, start: np.ndarray, stop: Rest
 
 
 def _clear_of_limits(
-    world: ShelfWorld,
+    world: _Scene,
     start: np.ndarray,
     state: np.ndarray,
-    radius: np.ndarray,
-    limits: tuple[float, float | np.ndarray],
+    radius: list[float],
+    limits: tuple[float, list[float]],
     rate: np.ndarray,
     frames_left: int,
     stop: RestStop,
 ) -> bool:
     """Whether every book is clear of each limit by the margins of :class:`RestStop`.
 
-    ``limits`` are (rotation, displacement: one for every book, or (B,)); ``rate`` (B, 3) the
-    largest pose changes per frame (θ at the corners, x, y; px) over the last frames at rest. The
-    limits use the fixed margins or the drift at the rest threshold over the frames left, whichever
-    is larger. Floor contact (lowest point at or below the floor, exactly as pymunk's query decides
-    it) uses each book's own drift over the frames left, which bounds its lowest point's motion: a
-    settled book sinks slowly into the floor towards the collision slop, so a fixed margin there
-    would rarely let a run stop, and one would not be needed.
+    ``limits`` are (rotation, displacement per book); ``rate`` (B, 3) the largest pose changes per
+    frame (θ at the corners, x, y; px) over the last frames at rest. The limits use the fixed
+    margins or the drift at the rest threshold over the frames left, whichever is larger. Floor
+    contact (lowest point at or below the floor, exactly as pymunk's query decides it) uses each
+    book's own drift over the frames left, which bounds its lowest point's motion: a settled book
+    sinks slowly into the floor towards the collision slop, so a fixed margin there would rarely let
+    a run stop, and one would not be needed.
+
+    The arithmetic is bc168af's; only hypot, cos and sin are numpy's, the rest (+, -, ×, /, abs,
+    min, max and comparisons, which round alike) is done on Python floats, each test only when the
+    ones before it pass.
     """
-    margin_px = max(stop.margin_px, frames_left * stop.rest_px)
-    margin_rad = np.maximum(stop.margin_rad, frames_left * stop.rest_px / radius)
     moved = state[:, :3] - start[:, :3]
-    rotation = np.abs(moved[:, 0])
-    displacement = np.hypot(moved[:, 1], moved[:, 2])
-    floor_drift = frames_left * (rate[:, 0] + rate[:, 2])
-    return bool(
-        np.abs(displacement - limits[1]).min() > margin_px
-        and (np.abs(rotation - limits[0]) > margin_rad).all()
-        and (np.abs(world.floor_clearance(state)) > floor_drift).all()
-    )
+    displacement = np.hypot(moved[:, 1], moved[:, 2]).tolist()
+    margin_px = max(stop.margin_px, frames_left * stop.rest_px)
+    if not min([abs(d - most) for d, most in zip(displacement, limits[1], strict=True)]) > margin_px:
+        return False
+    drift = frames_left * stop.rest_px
+    for turned, r in zip(moved[:, 0].tolist(), radius, strict=True):
+        if not abs(abs(turned) - limits[0]) > max(stop.margin_rad, drift / r):
+            return False
+    theta = state[:, 0]
+    c, s = np.abs(np.cos(theta)).tolist(), np.abs(np.sin(theta)).tolist()
+    r = world.config.corner_radius
+    for y, (hw, hh), ci, si, (dr, _, dy) in zip(
+        state[:, 2].tolist(), world.core_half.tolist(), c, s, rate.tolist(), strict=True
+    ):
+        if not abs(y - hw * si - hh * ci - r) > frames_left * (dr + dy):
+            return False
+    return True

@@ -27,6 +27,14 @@ faster without changing any ``success`` (measured against the full run by
 - The stability test ends early once the scene is at rest and no book is near a limit
   (``Tolerances.early_stop``, see ``physics.RestStop``); the motion it reports then is that of the
   moment it stopped, within a few hundredths of a px of the full run's (at most 0.018 measured).
+
+Issue 29 then made each call about 0.6× as long again without changing any verdict, bit for bit
+(``python benchmarks/run.py verify_speed`` against the code before it, kept in
+``tests/reference_verify.py``; tested in ``tests/test_verify_speed.py``): the stability test's world
+is built with chipmunk's C API instead of pymunk's Python objects (``physics._Scene``: the same C
+calls, a fresh world per check), floor contact is read by the same C collision test without
+pymunk's query callbacks, and the per-frame rest test, the geometry and the bookkeeping make fewer
+numpy calls with the same arithmetic.
 """
 
 from __future__ import annotations
@@ -45,6 +53,7 @@ from bookshelf_env.physics import PhysicsConfig, RestStop, StabilityReport, stab
 # huge coordinates only make the physics meaningless.
 _SIMULATION_LIMIT_PX = 1e4
 
+_NEXT_VERTEX = np.array([1, 2, 3, 0])
 _TO_NORMAL = np.array([-1.0, 1.0])  # an edge (e_x, e_y) reversed and times this is its normal
 
 PhysicsMode = Literal["if_feasible", "always"]
@@ -139,6 +148,7 @@ class Tolerances:
 
 
 TOLERANCE_PRESETS: dict[str, Tolerances] = {"v0": Tolerances(), "v1": Tolerances.v1()}
+_DEFAULT_TOLERANCES = TOLERANCE_PRESETS["v0"]  # Tolerances() is frozen: made once, not per call
 
 
 @dataclass(frozen=True)
@@ -206,24 +216,26 @@ def objective(instance: Instance, placement: np.ndarray) -> float:
     """The paper's f: Σ_i x_i² - 2 c_x x_i + y_i² - 2 c_y y_i + cos²θ_i - 2 cos θ0_i cos θ_i."""
     stored = np.asarray(placement, dtype=float)[: instance.n_books]
     target = instance.stored_poses
-    pos = np.sum(stored[:, :2] ** 2 - 2 * target[:, :2] * stored[:, :2])
+    pos = (stored[:, :2] ** 2 - 2 * target[:, :2] * stored[:, :2]).sum()
     c = np.cos(stored[:, 2])
-    return float(pos + np.sum(c**2 - 2 * np.cos(target[:, 2]) * c))
+    return float(pos + (c**2 - 2 * np.cos(target[:, 2]) * c).sum())
 
 
 def displacement_cost(instance: Instance, placement: np.ndarray) -> float:
     """Σ_i ||p_i - c_i||² over the stored books, px²."""
     stored = np.asarray(placement, dtype=float)[: instance.n_books, :2]
-    return float(np.sum((stored - instance.stored_poses[:, :2]) ** 2))
+    return float(((stored - instance.stored_poses[:, :2]) ** 2).sum())
 
 
-def _geometry_violations(instance: Instance, placement: np.ndarray, tol: Tolerances) -> list[Violation]:
+def _geometry_violations(
+    instance: Instance, placement: np.ndarray, tol: Tolerances, sizes: np.ndarray | None = None
+) -> list[Violation]:
     """Every geometric violation, in the order overlaps (by pair), then per book outside, floor, upright.
 
     Vectorised over books and pairs; the arithmetic is that of ``geometry.penetration_depth``,
     ``outside_distance`` and ``floor_gap``, so the amounts are the same numbers.
     """
-    verts = vertices(instance.sizes, placement)  # (B, 4, 2)
+    verts = vertices(instance.sizes if sizes is None else sizes, placement)  # (B, 4, 2)
     found: list[Violation] = []
     # a book that far off is outside the shelf, and said so below; it is in no pair
     near = np.flatnonzero(np.abs(placement[:, :2]).max(axis=1) <= _SIMULATION_LIMIT_PX)
@@ -235,7 +247,9 @@ def _geometry_violations(instance: Instance, placement: np.ndarray, tol: Toleran
                 found.append(Violation("overlap", (a, b), d))
     shelf = instance.shelf
     x, y = verts[..., 0], verts[..., 1]
-    beyond = np.stack([shelf.left - x, x - shelf.right, -y, y - shelf.height]).max(axis=(0, 2)).tolist()
+    # the largest of the four excesses (max is exact: the order of the maxima does not matter)
+    beyond = np.maximum(np.maximum(shelf.left - x, x - shelf.right), np.maximum(-y, y - shelf.height))
+    beyond = beyond.max(axis=1).tolist()
     gap = y.min(axis=1).tolist()
     cos = np.cos(placement[:, 2]).tolist()
     for i in range(len(placement)):
@@ -262,7 +276,7 @@ def _pair_depths(verts: np.ndarray, first: np.ndarray, second: np.ndarray) -> np
 
     The same operations as ``geometry.penetration_depth`` on every pair at once.
     """
-    edges = verts[:, [1, 2, 3, 0]] - verts  # (B, 4, 2)
+    edges = verts[:, _NEXT_VERTEX] - verts  # (B, 4, 2)
     normals = edges[..., ::-1] * _TO_NORMAL  # (-e_y, e_x)
     normals /= np.sqrt((normals * normals).sum(axis=-1, keepdims=True))  # np.linalg.norm's arithmetic
     # (owner of the axes, book, vertex, axis); matmul as in penetration_depth, for the same rounding
@@ -278,14 +292,22 @@ def _stability_violations(
 ) -> list[Violation]:
     """The motion violations of a stability report; ``limits``: per-book displacement limits, px."""
     found: list[Violation] = []
-    for i, (d, r, on) in enumerate(zip(report.displacement, report.rotation, report.on_floor, strict=True)):
-        if d > (tol.max_displacement_px if limits is None else limits[i]):
-            found.append(Violation("moved_by_physics", (i,), float(d)))
+    moved, turned, on_floor = report.displacement.tolist(), report.rotation.tolist(), report.on_floor.tolist()
+    most = [tol.max_displacement_px] * len(moved) if limits is None else limits.tolist()
+    for i, (d, r, on) in enumerate(zip(moved, turned, on_floor, strict=True)):
+        if d > most[i]:
+            found.append(Violation("moved_by_physics", (i,), d))
         if r > tol.max_rotation_rad:
-            found.append(Violation("turned_by_physics", (i,), float(r)))
+            found.append(Violation("turned_by_physics", (i,), r))
         if not on:
             found.append(Violation("fell_off_floor", (i,), 1.0))
     return found
+
+
+@functools.lru_cache(maxsize=64)
+def _rest_stop(max_displacement_px: float, max_rotation_rad: float, per_book: tuple[float, ...]) -> RestStop:
+    """The early stop for these limits (frozen, so one per set of limits is kept)."""
+    return RestStop(max_displacement_px, max_rotation_rad, displacement_limits=per_book)
 
 
 def verify(
@@ -311,20 +333,17 @@ def verify(
     """
     if physics not in _PHYSICS_MODES:
         raise ValueError(f"verify's physics must be one of {_PHYSICS_MODES}, got {physics!r}")
-    tol = tolerances or Tolerances()
+    tol = tolerances or _DEFAULT_TOLERANCES
     arr = check_placement(instance, placement)
-    violations = _geometry_violations(instance, arr, tol)
+    sizes = instance.sizes
+    violations = _geometry_violations(instance, arr, tol, sizes)
     feasible = not violations
     report, stable = None, False
     if (feasible or physics == "always") and np.abs(arr[:, :2]).max() <= _SIMULATION_LIMIT_PX:
-        limits = tol.displacement_limits(instance.sizes, arr)
+        limits = tol.displacement_limits(sizes, arr)
         per_book = () if limits is None else tuple(limits.tolist())
-        stop = (
-            RestStop(tol.max_displacement_px, tol.max_rotation_rad, displacement_limits=per_book)
-            if tol.early_stop
-            else None
-        )
-        report = stability_report(instance.shelf, instance.sizes, arr, tol.physics, tol.settle_time, stop)
+        stop = _rest_stop(tol.max_displacement_px, tol.max_rotation_rad, per_book) if tol.early_stop else None
+        report = stability_report(instance.shelf, sizes, arr, tol.physics, tol.settle_time, stop)
         motion = _stability_violations(report, tol, limits)
         violations.extend(motion)
         stable = not motion
