@@ -53,11 +53,20 @@ def verify_run(tmp_path_factory) -> tuple[Path, str]:
 
 def test_a_suite_writes_one_run_header_and_rows_in_the_results_schema(verify_run):
     path, printed = verify_run
-    assert "| way=new, clock=process CPU | median |" in printed  # the rows, printed as a table
+    assert "| way=new, clock=process CPU, n_books=3 | median |" in printed  # the rows, printed as a table
     header, *rows = _records(path)
     assert header["kind"] == "run" and header["schema"] == 1 and header["suite"] == "verify"
     assert header["provenance"] == "measured"
-    assert header["params"] == {"n": 5, "seed": 1_000_000, "warmup": 0, "legacy": False}
+    assert header["params"] == {
+        "n": 5,
+        "seed": 1_000_000,
+        "warmup": 0,
+        "legacy": False,
+        "before": False,
+        "n_books": [3],
+        "n_more": 300,
+        "profile": False,
+    }
     assert header["command"].startswith("python benchmarks/run.py verify --n 5")
     machine = header["machine"]
     assert machine["cores"] >= 1 and machine["cpu"] and machine["python"]

@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from bookshelf_env import Instance, sample_instance
+from bookshelf_env import GeneratorConfig, Instance, sample_instance
 from bookshelf_env.geometry import vertices
 from solvers.constructive import constructive_placement
 
@@ -90,18 +90,20 @@ PLACEMENT_FAMILIES: dict[str, Callable[[Instance, np.random.Generator], np.ndarr
 }
 
 
-def placement_mix(n: int, seed: int) -> list[tuple[str, Instance, np.ndarray]]:
+def placement_mix(n: int, seed: int, n_books: int = 3) -> list[tuple[str, Instance, np.ndarray]]:
     """``n`` (family, instance, placement) triples; the families cycle over seeds from ``seed`` up.
+    ``n_books``: N of the instances (the generator's default 3 gives the same mix as before).
 
     Raises:
-        ValueError: ``n`` < 0.
+        ValueError: ``n`` < 0, or ``n_books`` outside the generator's 1..8.
     """
     if n < 0:
         raise ValueError(f"placement_mix needs n >= 0, got {n}")
+    config = GeneratorConfig(n_books=n_books)
     out: list[tuple[str, Instance, np.ndarray]] = []
     k = 0
     while len(out) < n:
-        inst = sample_instance(np.random.default_rng(seed + k))
+        inst = sample_instance(np.random.default_rng(seed + k), config)
         rng = np.random.default_rng([seed + k, 1])
         for name, family in PLACEMENT_FAMILIES.items():
             if len(out) < n:
