@@ -141,36 +141,47 @@ def _steps(raw: object, h: float, steps: int) -> None:
         step(raw, h)
 
 
+def _profile_one(
+    parts: dict[str, list[float]],
+    way: str,
+    inst: Instance,
+    p: np.ndarray,
+    verdict: Verdict,
+    tol: Tolerances,
+    reference: object,
+) -> None:
+    """Time one placement's parts the way ``way`` computes them."""
+    cfg, sizes = tol.physics, inst.sizes
+    if way == "new":
+        parts["geometry"].append(_cpu_ms(_geometry_violations, inst, p, tol, sizes))
+    else:
+        parts["geometry"].append(_cpu_ms(reference._shelfworld_geometry_violations, inst, p, tol))
+    if verdict.stability is None:
+        parts["world build"].append(0.0)
+        parts["stepping"].append(0.0)
+        return
+    h, steps = cfg.frame_dt / cfg.substeps, verdict.stability.frames * cfg.substeps
+    if way == "new":
+        parts["world build"].append(_cpu_ms(_build_new, inst, sizes, p, cfg))
+        with _physics._Scene(inst.shelf, *_physics._checked_quickly(sizes, p), cfg) as scene:
+            parts["stepping"].append(_cpu_ms(_steps, scene.space, h, steps))
+    else:
+        parts["world build"].append(_cpu_ms(_build_before, inst, sizes, p, cfg))
+        world = _physics.ShelfWorld(inst.shelf, sizes, p, cfg)
+        parts["stepping"].append(_cpu_ms(_steps, world.space._space, h, steps))
+
+
 def _profile(mix: list[tuple[str, Instance, np.ndarray]], verdicts: list[Verdict], before: bool) -> dict:
     """Mean CPU ms per call of geometry, world build (input checks, construction, teardown) and
     stepping (the frames the call ran, in a fresh world), for new and before, interleaved."""
     tol = Tolerances()
-    cfg = tol.physics
-    h = cfg.frame_dt / cfg.substeps
     reference = _reference() if before else None
     parts: dict[str, dict[str, list[float]]] = {
         way: {"geometry": [], "world build": [], "stepping": []} for way in ("new", "before")[: 1 + before]
     }
-    for (_, inst, p), verdict in zip(mix, verdicts, strict=True):
-        sizes = inst.sizes
-        parts["new"]["geometry"].append(_cpu_ms(_geometry_violations, inst, p, tol, sizes))
-        if reference is not None:
-            parts["before"]["geometry"].append(
-                _cpu_ms(reference._shelfworld_geometry_violations, inst, p, tol)
-            )
-        if verdict.stability is None:
-            for way in parts:
-                parts[way]["world build"].append(0.0)
-                parts[way]["stepping"].append(0.0)
-            continue
-        steps = verdict.stability.frames * cfg.substeps
-        parts["new"]["world build"].append(_cpu_ms(_build_new, inst, sizes, p, cfg))
-        with _physics._Scene(inst.shelf, *_physics._checked_quickly(sizes, p), cfg) as scene:
-            parts["new"]["stepping"].append(_cpu_ms(_steps, scene.space, h, steps))
-        if reference is not None:
-            parts["before"]["world build"].append(_cpu_ms(_build_before, inst, sizes, p, cfg))
-            world = _physics.ShelfWorld(inst.shelf, sizes, p, cfg)
-            parts["before"]["stepping"].append(_cpu_ms(_steps, world.space._space, h, steps))
+    for k, ((_, inst, p), verdict) in enumerate(zip(mix, verdicts, strict=True)):
+        for way in list(parts) if k % 2 == 0 else list(parts)[::-1]:  # alternating, as the calls were
+            _profile_one(parts[way], way, inst, p, verdict, tol, reference)
     return {way: {part: float(np.mean(t)) for part, t in by.items()} for way, by in parts.items()}
 
 
