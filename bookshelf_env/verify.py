@@ -28,13 +28,13 @@ faster without changing any ``success`` (measured against the full run by
   (``Tolerances.early_stop``, see ``physics.RestStop``); the motion it reports then is that of the
   moment it stopped, within a few hundredths of a px of the full run's (at most 0.018 measured).
 
-Issue 29 then made each call about 0.6× as long again without changing any verdict, bit for bit
-(``python benchmarks/run.py verify_speed`` against the code before it, kept in
-``tests/reference_verify.py``; tested in ``tests/test_verify_speed.py``): the stability test's world
-is built with chipmunk's C API instead of pymunk's Python objects (``physics._Scene``: the same C
-calls, a fresh world per check), floor contact is read by the same C collision test without
-pymunk's query callbacks, and the per-frame rest test, the geometry and the bookkeeping make fewer
-numpy calls with the same arithmetic.
+Issue 29 then made each call about 0.55× as long at the median (0.76× at p90) without changing any
+verdict, bit for bit (``PYTHONPATH=. python benchmarks/run.py verify --before`` against the code
+before it, kept in ``tests/reference_verify.py``; tested in ``tests/test_verify_speed.py``): the
+stability test's world is built with chipmunk's C API instead of pymunk's Python objects
+(``physics._Scene``: the same C calls, a fresh world per check), floor contact is read by the same C
+collision test without pymunk's query callbacks, and the per-frame rest test, the geometry and the
+bookkeeping make fewer numpy calls with the same arithmetic.
 """
 
 from __future__ import annotations

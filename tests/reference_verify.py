@@ -8,7 +8,7 @@ change. ``reference_verify`` is today's ``verify`` with its shortcuts off. The v
 ``shelfworld_verify`` is ``verify`` at bc168af, before issue 29: the same rules and early stop, its
 stability test in a world built through pymunk's Python API (``ShelfWorld``) and its floor contact
 by pymunk's shape query; kept verbatim, it is the fresh-world reference of
-tests/test_verify_speed.py and the "old" way of ``python benchmarks/run.py verify_speed``.
+tests/test_verify_speed.py and the "before" way of ``python benchmarks/run.py verify --before``.
 """
 
 from __future__ import annotations
