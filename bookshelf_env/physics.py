@@ -394,14 +394,19 @@ class _Scene:
         self._bodies: list = []  # in the space, to remove and free (the static body first)
         self._shapes: list = []
         self.space = cp.cpSpaceNew()
+        self._floats = self._ints = None
         try:
             self._build(shelf, sizes, poses, cfg)
+            self._reader(len(sizes))
         except BaseException:
             self.close()
             raise
         r = cfg.corner_radius
         self.core_half = sizes / 2 - r  # (B, 2) px, as ShelfWorld's columns
-        n = len(sizes)
+
+    def _reader(self, n: int) -> None:
+        """The batch arrays and their (n, 6) view; the layout checked once per process."""
+        cp = _chipmunk
         # Room for every body (the books and the static body) and more: the iterator grows an array
         # one slot before it is full, and a grown array would move under the view.
         self._floats = cp.pmFloatArrayNew(6 * (n + 4))
@@ -412,7 +417,7 @@ class _Scene:
         self._each = _ffi.addressof(cp, "pmSpaceBodyGetIteratorFuncBatched")
         buffer = _ffi.buffer(self._floats.arr, _ffi.sizeof("cpFloat") * 6 * n)
         self._view = np.frombuffer(buffer, dtype=float).reshape(n, 6)
-        if not _Scene._layout_checked:  # chipmunk's body order and pymunk's packing, once per process
+        if not _Scene._layout_checked:  # chipmunk's body order and pymunk's packing
             self._check_layout()
 
     def _build(self, shelf: Shelf, sizes: np.ndarray, poses: np.ndarray, cfg: PhysicsConfig) -> None:
@@ -486,11 +491,12 @@ class _Scene:
         for body in self._bodies:
             cp.cpBodyFree(body)
         self._shapes, self._bodies, self._books = [], [], []
-        if getattr(self, "_floats", None) is not None:
-            self._view = None
+        self._view = None
+        if self._floats is not None:
             cp.pmFloatArrayFree(self._floats)
+        if self._ints is not None:
             cp.pmIntArrayFree(self._ints)
-            self._floats = self._ints = None
+        self._floats = self._ints = None
 
     def read(self) -> np.ndarray:
         """The current (B, 6) state θ, x, y, vx, vy, ω: a view, overwritten by the next read."""
