@@ -49,7 +49,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -542,27 +542,39 @@ def _strongest_modes(st: _Structure, x: np.ndarray) -> tuple[tuple[str, ...], np
     return tuple(modes), z
 
 
-def axis_candidates(pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`separating_axes`' 16 candidate axes of each pair, in its order (l's edge normals, their
-    negatives, r's, theirs), as (book, edge, sign) index arrays of shape (P, 16)."""
-    book = np.repeat(np.asarray(pairs), 8, axis=1)  # l eight times, then r
+class AxisCandidates(NamedTuple):
+    """:func:`separating_axes`' 16 candidate axes of each of P pairs, as index arrays: ``axis`` (P, 8)
+    the flat edge indices (4·book + edge) of l's four edges then r's; ``book``, ``edge``, ``sign``
+    (P, 16) each candidate's book, edge and orientation, in the order l's normals, their negatives,
+    r's, theirs."""
+
+    axis: np.ndarray
+    book: np.ndarray
+    edge: np.ndarray
+    sign: np.ndarray
+
+
+def axis_candidates(pairs: np.ndarray) -> AxisCandidates:
+    """The :class:`AxisCandidates` of ``pairs`` ((P, 2) book indices, left then right)."""
+    pairs = np.asarray(pairs)
+    axis = (4 * np.repeat(pairs, 4, axis=1) + np.tile(np.arange(4), 2)).astype(np.intp)
+    book = np.repeat(pairs, 8, axis=1)  # l eight times, then r
     edge = np.broadcast_to(np.tile(np.arange(4), 4), book.shape)
     sign = np.broadcast_to(np.repeat([1.0, -1.0, 1.0, -1.0], 4), book.shape)
-    return book, edge, sign
+    return AxisCandidates(axis, book, edge, sign)
 
 
 def separating_axes(
-    verts: np.ndarray,
-    pairs: np.ndarray,
-    candidates: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    verts: np.ndarray, pairs: np.ndarray, candidates: AxisCandidates | None = None
 ) -> np.ndarray:
     """Unit normal a per pair (l, r) with the largest gap min aᵀv_r − max aᵀv_l over edge normals.
 
     The vectorised :func:`solvers.guesses.separating_line` (the same candidates in the same order:
     l's edge normals, their negatives, then r's): the gap is positive iff the convex polygons are
     disjoint, and overlapping ones get the axis of least penetration. Edges shorter than 1e-9 and
-    non-finite gaps are skipped; a pair with no candidate left gets NaN. Each book's edge normals
-    are computed once, then gathered per pair.
+    non-finite gaps are skipped; a pair with no candidate left gets NaN. Every book's corners are
+    projected once on every book's edge normals; a negated normal's gap is read off the same
+    projections (min over −a is −max over a).
 
     Args:
         verts: (B, 4, 2) polygon corners per book.
@@ -573,16 +585,25 @@ def separating_axes(
         (P, 2) normals.
     """
     pairs = np.asarray(pairs)
-    book, edge, sign = candidates if candidates is not None else axis_candidates(pairs)
+    cand = candidates if candidates is not None else axis_candidates(pairs)
     edges = verts[:, [1, 2, 3, 0]] - verts
-    normal = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
-    length = np.linalg.norm(normal, axis=-1, keepdims=True)
-    ok = length[..., 0] > _MIN_NORM
-    normal = normal / np.where(ok[..., None], length, 1.0)
-    axes, valid = sign[..., None] * normal[book, edge], ok[book, edge]  # (P, 16, 2), (P, 16)
-    lo_right = np.einsum("pkd,pad->pka", verts[pairs[:, 1]], axes).min(axis=1)
-    hi_left = np.einsum("pkd,pad->pka", verts[pairs[:, 0]], axes).max(axis=1)
-    gap = np.where(valid & np.isfinite(lo_right - hi_left), lo_right - hi_left, -np.inf)
-    out = axes[np.arange(len(pairs)), np.argmax(gap, axis=1)]
-    out[~np.isfinite(gap.max(axis=1))] = np.nan
+    normal = np.empty_like(edges)
+    normal[..., 0], normal[..., 1] = -edges[..., 1], edges[..., 0]
+    length = np.sqrt(normal[..., 0] * normal[..., 0] + normal[..., 1] * normal[..., 1])
+    ok = length > _MIN_NORM
+    normal /= np.where(ok, length, 1.0)[..., None]
+    flat = normal.reshape(-1, 2)
+    proj = verts[..., :1] * flat[:, 0] + verts[..., 1:] * flat[:, 1]  # (B, 4 corners, 4B normals)
+    hi, lo = proj.max(axis=1), proj.min(axis=1)
+    left, right = pairs[:, :1], pairs[:, 1:]
+    plus = lo[right, cand.axis] - hi[left, cand.axis]  # (P, 8): l's normals, then r's
+    minus = lo[left, cand.axis] - hi[right, cand.axis]  # the same normals negated
+    gap = np.concatenate([plus[:, :4], minus[:, :4], plus[:, 4:], minus[:, 4:]], axis=1)
+    valid = ok.reshape(-1)[cand.axis]
+    valid = np.concatenate([valid[:, :4], valid[:, :4], valid[:, 4:], valid[:, 4:]], axis=1)
+    gap = np.where(valid & np.isfinite(gap), gap, -np.inf)
+    best = np.argmax(gap, axis=1)
+    rows = np.arange(len(pairs))
+    out = cand.sign[rows, best, None] * normal[cand.book[rows, best], cand.edge[rows, best]]
+    out[~np.isfinite(gap[rows, best])] = np.nan
     return out
