@@ -53,6 +53,7 @@ class Method:
 
 W, S, L = "The world (BookPlace-v0, N = 3)", "Solver pieces", "Learners and labels"
 E = "The sweep (evaluate.py)"
+P = "Policy queries: this code over the code before issue 29 (bc168af), interleaved (query_ab)"
 FIGURES = (
     Figure(W, "verify, default (geometry first, early stop): median / p90 per call", ("verify",),
            ("median", "p90"), "{0:.2f} / {1:.2f} ms CPU", {"way": "new"}),
@@ -120,6 +121,16 @@ FIGURES = (
            {"backend": "ray", "cpus": 1}),
     Figure(E, "two ray-start nodes, one killed mid-sweep, then a resume: records, duplicated, missing",
            ("ray_sweep",), ("records_after_resume", "duplicates", "missing"), "{0:.0f}, {1:.0f}, {2:.0f}"),
+    Figure(P, "knn_exact, 1000 MPCC rows, 400 queries: median / p99 ratio; verdicts differing; largest "
+           "placement difference", ("query_ab",),
+           ("ratio_median", "ratio_p99", "verdicts_differ", "placement_max_diff"),
+           "{0:.2f}× / {1:.2f}×, {2} differ, {3:.2g} px", {"method": "knn_exact", "data": 1000}),
+    Figure(P, "coco_miqp_exact, 1000 MPCC rows, 400 queries: the same", ("query_ab",),
+           ("ratio_median", "ratio_p99", "verdicts_differ", "placement_max_diff"),
+           "{0:.2f}× / {1:.2f}×, {2} differ, {3:.2g} px", {"method": "coco_miqp_exact", "data": 1000}),
+    Figure(P, "knn_exact's median against N (labels from several starts): power law, R²", ("n_sweep",),
+           ("growth_power", "growth_power_r2"), "∝ N^{0:.2f}, R² {1:.2f} (N = {ns})",
+           {"method": "knn_exact"}),
 )  # fmt: skip
 METHODS = (
     Method("constructive", 0),
