@@ -7,7 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from bookplace.evaluation.config import EvalConfig
-from bookplace.evaluation.identity import env_id
+from bookplace.evaluation.identity import distribution_id, env_id
 from bookplace.evaluation.records import record
 from bookplace.evaluation.training import trained_learner, training_data, training_fingerprint
 from bookplace.policies.registry import (
@@ -77,6 +77,7 @@ def solve_items(job: Job, policy: Any) -> list[dict]:
     """The records of a job's instances, each solved by ``policy`` and judged by the run's verifier."""
     args, spec, size, items, identity = job
     tolerances = Tolerances.preset(args.env)
+    distribution = distribution_id(args)
     out = []
     for seed, inst_dict in items:
         inst = Instance.from_dict(inst_dict)
@@ -85,7 +86,14 @@ def solve_items(job: Job, policy: Any) -> list[dict]:
             rec["learner_path"] = str(args.learner_path)
         label = args.label if spec.needs_data else None  # the training labels' source
         out.append(
-            {**rec, "model": args.model, "env": env_id(args.env), "label": label, "identity": identity}
+            {
+                **rec,
+                "model": args.model,
+                "env": env_id(args.env),
+                "distribution": distribution,
+                "label": label,
+                "identity": identity,
+            }
         )
     return out
 

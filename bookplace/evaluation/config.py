@@ -9,6 +9,7 @@ from pathlib import Path
 
 from bookplace.policies.registry import available_policies, policy_spec
 from bookshelf_env import TEST_SEED_OFFSET, TOLERANCE_PRESETS, GeneratorConfig
+from bookshelf_env.distributions import test_distribution
 from learners.files import check_output_folder
 from solvers.model import MODEL_PROFILES
 
@@ -47,6 +48,15 @@ class EvalConfig:
     n_test: int = field(default=400, metadata={"help": "test instances"})
     n_books: int = field(default=3, metadata={"help": "stored books N (the shelf is derived from it)"})
     seed: int = field(default=0, metadata={"help": "test seeds are TEST_SEED_OFFSET + seed + i"})
+    test_distribution: tuple[str, ...] = field(
+        default=("paper",),
+        metadata={
+            "help": "test distribution(s), bookshelf_env.distributions presets (paper, wide, tall, narrow, "
+            "tilted): each drawn from the same test seeds; several run one after the other into "
+            "--out/<name> and add shift.md and shift.png, every method against the shift. Training "
+            "data stay the paper's. Records carry the distribution; it is part of their identity"
+        },
+    )
     theta_file: Path | None = field(
         default=None, metadata={"help": "evaluate on Θ rows of a .npy/.json/.csv file instead"}
     )
@@ -160,6 +170,25 @@ class EvalConfig:
             GeneratorConfig(n_books=self.n_books)
         except ValueError as e:
             raise ValueError(f"--n-books {self.n_books} is refused by the generator: {e}") from None
+        if not self.test_distribution or len(set(self.test_distribution)) != len(self.test_distribution):
+            raise ValueError(
+                f"--test-distribution needs one or more distinct names, got {list(self.test_distribution)}"
+            )
+        for name in self.test_distribution:
+            try:
+                test_distribution(name).config(self.n_books)
+            except ValueError as e:
+                raise ValueError(f"--test-distribution: {e}") from None
+        if self.readme is not None and self.test_distribution != ("paper",):
+            raise ValueError(
+                "--readme takes the paper's Table I, so the paper's distribution alone; got "
+                f"--test-distribution {list(self.test_distribution)}"
+            )
+        if self.theta_file is not None and self.test_distribution != ("paper",):
+            raise ValueError(
+                f"--theta-file gives the instances itself; it takes no --test-distribution, got "
+                f"{list(self.test_distribution)}"
+            )
         if self.seed < 0:
             raise ValueError(
                 f"--seed must be >= 0, got {self.seed}: test seeds are TEST_SEED_OFFSET + seed + i and must "
@@ -181,6 +210,15 @@ class EvalConfig:
             raise ValueError(f"--label must be mpcc or best, got {self.label!r}")
         if self.env not in TOLERANCE_PRESETS:
             raise ValueError(f"--env must be one of {sorted(TOLERANCE_PRESETS)}, got {self.env!r}")
+
+    @property
+    def distribution(self) -> str:
+        """The one test distribution of a single-distribution run (several run one by one)."""
+        if len(self.test_distribution) != 1:
+            raise ValueError(
+                f"a run of several test distributions {self.test_distribution} has no single one"
+            )
+        return self.test_distribution[0]
         if self.mpcc_strategy:
             from bookplace.policies.mpcc_strategies import check_strategy
 

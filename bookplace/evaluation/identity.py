@@ -15,12 +15,14 @@ from bookplace.evaluation.training import artifact_meta, theta_file_sha256, trai
 from bookplace.policies.composites import structure
 from bookplace.policies.registry import PolicySpec, make_learner, make_policy, takes_option
 from bookshelf_env import Tolerances
+from bookshelf_env.distributions import test_distribution
 from solvers.model import ModelConfig
 
 
 def identity_inputs(args: EvalConfig, spec: PolicySpec, size: int = 0) -> dict[str, Any]:
     """What decides a record's answer besides its seed: the policy's factory and learner, N, the
-    verifier's tolerances, the env version, the instances (a Θ file by its contents), the training
+    verifier's tolerances, the env version, the instances (their test distribution, a Θ file by its
+    contents), the training
     data of ``size`` (their folder and a fingerprint of the rows used; a given artifact by its arrays'
     checksum), and the structure of the policy (every solver's settings and model rows, the
     candidate loop's k, stop rule and ranking: :func:`bookplace.policies.composites.structure`), so
@@ -38,7 +40,7 @@ def identity_inputs(args: EvalConfig, spec: PolicySpec, size: int = 0) -> dict[s
         "n_books": args.n_books,
         "tolerances": asdict(Tolerances.preset(args.env)),
         "env": env_id(args.env),
-        "instances": "seeds" if args.theta_file is None else f"{args.theta_file}:{theta_file_sha256(args)}",
+        "instances": instances_id(args),
         "training_data": str(training_dir(args)) if spec.needs_data else None,
         "training_rows": None,
         "mpcc_strategy": args.mpcc_strategy if takes_option(spec.name, "mpcc_strategy") else None,
@@ -51,6 +53,21 @@ def identity_inputs(args: EvalConfig, spec: PolicySpec, size: int = 0) -> dict[s
     elif spec.needs_data:
         what["training_rows"] = training_fingerprint(args, size)
     return json.loads(json.dumps(what, sort_keys=True, default=str))
+
+
+def instances_id(args: EvalConfig) -> str:
+    """What the test instances are: the paper's seeds ("seeds", as before distributions had names),
+    another distribution's seeds ("seeds:wide@v1"), or a Θ file by its contents."""
+    if args.theta_file is not None:
+        return f"{args.theta_file}:{theta_file_sha256(args)}"
+    if args.distribution == "paper":
+        return "seeds"
+    return f"seeds:{test_distribution(args.distribution).id}"
+
+
+def distribution_id(args: EvalConfig) -> str | None:
+    """The versioned test distribution a run's records were drawn from (None: a Θ file's rows)."""
+    return None if args.theta_file is not None else test_distribution(args.distribution).id
 
 
 def policy_structure(args: EvalConfig, spec: PolicySpec) -> dict[str, Any]:

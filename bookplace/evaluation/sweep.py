@@ -18,6 +18,7 @@ import platform
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ from bookplace.evaluation.identity import (
 )
 from bookplace.evaluation.records import InputError, load_done, record_key, reference_objectives
 from bookplace.evaluation.report import write_report
+from bookplace.evaluation.shift import shift_rows, write_shift
 from bookplace.evaluation.tables import summarise, write_summary
 from bookplace.evaluation.testset import test_set
 from bookplace.evaluation.training import (
@@ -49,6 +51,7 @@ from bookplace.policies.registry import (
 )
 from bookplace.workers import pool_map
 from bookshelf_env import Instance
+from bookshelf_env.distributions import test_distribution
 from learners.files import write_atomically
 
 
@@ -157,6 +160,31 @@ def _sweep(
     ]
 
 
+def evaluate_shifts(args: EvalConfig) -> list[dict]:
+    """One sweep per test distribution into ``--out/<name>`` (each with its own summary, figures and
+    report), then ``shift.md``, ``shift.csv`` and ``shift.png`` in ``--out``: every method against the
+    shift. Returns every distribution's records."""
+    runs: dict[str, list[dict]] = {}
+    for name in args.test_distribution:
+        print(f"== test distribution {name}: {test_distribution(name).description}")
+        runs[name] = evaluate(replace(args, out=args.out / name, test_distribution=(name,)))
+    references = {
+        name: reference_objectives(args.reference, records)
+        for name, records in runs.items()
+        if args.reference
+    }
+    header = summary_header(args.model, args.env, args.test_distribution).replace(
+        "# Evaluation summary", "# Against the shift"
+    )
+    table = write_shift(shift_rows(runs, args.n_books, references), args.out, header)
+    print(
+        "\n"
+        + table
+        + f"\n\nwrote {args.out}/shift.md, shift.csv and shift.png (and each distribution's folder)"
+    )
+    return [r for records in runs.values() for r in records]
+
+
 IDENTITIES_FILE = "identities.json"  # identity -> its inputs, for every identity a run in --out used
 
 
@@ -196,7 +224,7 @@ def report_stale(
         )
 
 
-def summary_header(model: str = "paper", env: str = "v0") -> str:
+def summary_header(model: str = "paper", env: str = "v0", distributions: tuple[str, ...] = ("paper",)) -> str:
     """The lines above summary.md's table: when, where, which commit, which command, which model and
     which verifier."""
     try:
@@ -210,7 +238,9 @@ def summary_header(model: str = "paper", env: str = "v0") -> str:
         f"{platform.machine()}, {os.cpu_count()} cores, commit {commit or 'unknown'}\n\n"
         f"Command: `python {' '.join(sys.argv)}`\n\n"
         f"Model rows: `{model}` (`--model`; `paper` is the paper's Table I setting). "
-        f"Judged by {env_id(env)}'s verifier (`--env {env}`).\n\n"
+        f"Judged by {env_id(env)}'s verifier (`--env {env}`). "
+        f"Test distribution: {', '.join(f'`{test_distribution(d).id}`' for d in distributions)} "
+        "(`--test-distribution`; training data are the paper's).\n\n"
     )
 
 
@@ -238,6 +268,8 @@ def evaluate(args: EvalConfig) -> list[dict]:
             markers (both found before any work), or a bad input file.
     """
     check_report_inputs(args)
+    if len(args.test_distribution) > 1:
+        return evaluate_shifts(args)
     if args.summary_only:
         # the last record written per (method, size, seed): a folder rerun with other settings
         # holds the older ones too
@@ -251,7 +283,9 @@ def evaluate(args: EvalConfig) -> list[dict]:
     else:
         records = run(args)
     rows = summarise(records, args.n_books, reference_objectives(args.reference, records))
-    table = write_summary(rows, args.out, summary_header(args.model, args.env), args.n_books)
+    table = write_summary(
+        rows, args.out, summary_header(args.model, args.env, args.test_distribution), args.n_books
+    )
     write_plots(records, args.out, args.n_books, args.pictures)
     fidelity = write_fidelity(records, args.out, args.n_books, args.readme)
     write_report(records, rows, args.out, args, args.pictures)

@@ -220,6 +220,8 @@ def summarise(
     best known of all ``records`` and ``reference``)."""
     order = available_policies()
     best, what = gap_reference(records, n_books, reference, shipped)
+    # the paper's figures sit beside its own distribution only (a Θ file's rows: as before)
+    paper_set = all(r.get("distribution") in (None, "paper@v1") for r in records)
     rows = []
     for method, size, recs in method_groups(records):
         ok = [r for r in recs if r["verified_success"]]
@@ -227,7 +229,7 @@ def summarise(
         claimed = sum(bool(r["solver_success"]) for r in recs)
         # the paper's rule; records written before this column have the returned candidate's claim
         anyc = sum(bool(r.get("any_candidate_claimed", r["solver_success"])) for r in recs)
-        table = policy_spec(method).paper if method in order and n_books == 3 else {}
+        table = policy_spec(method).paper if method in order and n_books == 3 and paper_set else {}
         paper = table.get(size, ("",) * 5)
         times = [r["solve_time_s"] * 1e3 for r in ok]
 

@@ -1,5 +1,6 @@
-"""The test instances of a sweep: generated from fixed seeds (``TEST_SEED_OFFSET + seed + i``), or
-rebuilt from the Θ rows of a file (the row index is the seed)."""
+"""The test instances of a sweep: generated from fixed seeds (``TEST_SEED_OFFSET + seed + i``) by the
+run's test distribution (``bookshelf_env.distributions``; the paper's by default), or rebuilt from
+the Θ rows of a file (the row index is the seed)."""
 
 from __future__ import annotations
 
@@ -11,12 +12,14 @@ from tqdm import tqdm
 
 from bookplace.evaluation.config import EvalConfig
 from bookplace.evaluation.records import InputError
-from bookshelf_env import TEST_SEED_OFFSET, GeneratorConfig, Instance, sample_instance
+from bookshelf_env import TEST_SEED_OFFSET, Instance, sample_instance
+from bookshelf_env.distributions import test_distribution
 
 
 def test_set(args: EvalConfig) -> list[tuple[int, Instance]]:
-    """(seed, instance) pairs: generated from fixed seeds, or rebuilt from a Θ file (seed = row)."""
-    cfg = GeneratorConfig(n_books=args.n_books)
+    """(seed, instance) pairs: drawn from the run's distribution at fixed seeds, or rebuilt from a Θ
+    file (seed = row; the paper's shelf)."""
+    cfg = test_distribution(args.distribution).config(args.n_books)
     if args.theta_file is not None:
         thetas = load_thetas(args.theta_file, args.n_books)
         out = []
@@ -27,7 +30,8 @@ def test_set(args: EvalConfig) -> list[tuple[int, Instance]]:
                 raise InputError(f"{args.theta_file} row {i} is not a valid Θ: {e}") from None
         return out
     seeds = [TEST_SEED_OFFSET + args.seed + i for i in range(args.n_test)]
-    return [(s, sample_instance(np.random.default_rng(s), cfg)) for s in tqdm(seeds, desc="test set")]
+    desc = "test set" if args.distribution == "paper" else f"test set ({args.distribution})"
+    return [(s, sample_instance(np.random.default_rng(s), cfg)) for s in tqdm(seeds, desc=desc)]
 
 
 def load_thetas(path: Path, n_books: int | None = None) -> np.ndarray:
