@@ -265,6 +265,7 @@ def test_the_rl_modes_benchmark_runs_and_writes_its_table(tmp_path):
     assert "| ppo | dense | delta |" in done.stdout
 
 
+@pytest.mark.slow  # 13 s, most of it importing stable-baselines3 in a fresh interpreter
 def test_the_rl_modes_benchmark_passes_its_delta_scale_on(tmp_path):
     pytest.importorskip("stable_baselines3")
     _rl_modes(

@@ -192,6 +192,7 @@ def test_a_bare_run_says_what_it_would_run_and_asks_for_methods(tmp_path, capsys
     assert evaluate.parse_args(["--quick"]).methods  # not bare: the quick methods
 
 
+@pytest.mark.slow  # 12 s: labels from several starts, then a fit
 def test_label_best_trains_on_its_own_dataset_as_new_records(tmp_path):
     from learners.dataset import load
 

@@ -98,7 +98,8 @@ def test_a_changed_solver_default_is_recomputed_with_a_message_naming_it(tmp_pat
 
 def test_an_edited_theta_file_is_recomputed_not_reused(tmp_path, capsys):
     rows = [
-        sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i), GeneratorConfig()).theta.copy() for i in (0, 1)
+        sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i), GeneratorConfig()).theta.copy()
+        for i in (0, 1)
     ]
     theta = tmp_path / "theta.json"
     theta.write_text(json.dumps([r.tolist() for r in rows]))

@@ -19,6 +19,7 @@ from bookshelf_env import TEST_SEED_OFFSET, Instance, sample_instance, verify
 from solvers.result import SolveResult
 
 FAST_NO_DATA = ["constructive", "mpcc_zero", "mpcc_manual", "mpcc_constructive"]
+SLOWER = {"mpcc_zero": "25 s: IPOPT from zero", "mpcc_manual": "12 s"}  # run in the slow stage
 SLOW_NO_DATA = [
     "admm", "admm_strict", "admm_finish", "best_of_starts", "bonmin", "miqp_full", "miqp_full_exact"
 ]  # fmt: skip
@@ -70,7 +71,9 @@ def test_every_builtin_is_listed_with_what_it_needs():
     assert policy_spec("knn_mpcc").paper[1000][0] == "99.40%"  # the paper's Table I sits by the entry
 
 
-@pytest.mark.parametrize("name", FAST_NO_DATA)
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOWER else n for n in FAST_NO_DATA]
+)
 def test_a_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
     _same_as_evaluate(name, tmp_path)
 

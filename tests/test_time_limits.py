@@ -33,6 +33,7 @@ def test_bonmin_returns_within_its_limit_and_prints_nothing(bonmin, capfd, offse
     assert out == ""
 
 
+@pytest.mark.slow  # about 30 s: a Bonmin child cut off, restarted and asked again
 def test_bonmin_answers_again_after_a_call_was_cut_off(bonmin):
     from dataclasses import replace
 
