@@ -180,3 +180,18 @@ def test_the_n_sweep_fits_a_power_law_and_an_exponential_exactly():
     expo = growth(ns, [0.5 * np.exp(0.4 * n) for n in ns])
     assert expo["exp"] == pytest.approx(0.4) and expo["exp_r2"] == pytest.approx(1.0)
     assert expo["power_r2"] < 1.0
+
+
+def test_the_shift_suite_measures_each_method_on_each_distribution(tmp_path):
+    path = tmp_path / "shift.jsonl"
+    out = _run("shift", "--distributions", "paper", "tall", "--methods", "constructive", "--n-test", "3",
+               "--folder", str(tmp_path / "runs"), "--out", str(path))  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = {(r["metric"], r["params"]["distribution"]): r for r in _records(path) if r["kind"] == "row"}
+    for name in ("paper@v1", "tall@v1"):
+        assert rows[("verified", name)]["params"]["of"] == 3
+        assert 0 <= rows[("safety_net", name)]["params"]["k"] <= 3
+        assert rows[("median", name)]["value"] > 0
+    assert "shipped" in rows[("gap", "paper@v1")]["params"]["to"]  # the paper's test set: the reference
+    assert "this run" in rows[("gap", "tall@v1")]["params"]["to"]  # a shifted one: the run's own best
+    assert (tmp_path / "runs" / "shift.md").is_file()

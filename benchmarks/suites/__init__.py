@@ -4,7 +4,7 @@ World: verify, generator, env, env_throughput, tolerances, ties. Solvers: mpcc, 
 admm_sweep, miqp, pinned_qp, exact, best_known. Learners: learner_speed, coco_step, coco_scale,
 coco_levers, labels. Policies: route, query_ab (one policy in two checkouts, interleaved),
 model_timing, model_profiles, evaluate (a whole evaluate.py sweep), ray_sweep (that sweep on Ray),
-n_sweep (N = 3 … 8).
+n_sweep (N = 3 … 8), shift (every method on each named test distribution).
 """
 
 from suites import (  # noqa: F401
@@ -31,6 +31,7 @@ from suites import (  # noqa: F401
     query_ab,
     ray_sweep,
     route,
+    shift,
     ties,
     tolerances,
     verify,
