@@ -54,6 +54,18 @@ class Method:
 W, S, L = "The world (BookPlace-v0, N = 3)", "Solver pieces", "Learners and labels"
 E = "The sweep (evaluate.py)"
 P = "Policy queries: this code over the code before issue 29 (bc168af), interleaved (query_ab)"
+D = "Outside the training distribution (shift; trained on 1000 rows of the paper's, labels best)"
+
+
+def _shift(name: str) -> Figure:
+    what = "the paper's test set" if name == "paper" else f"{name}@v1"
+    return Figure(
+        D, f"{what}: knn_exact verified, safety net, gap; knn_exact_cheapest's gap", ("shift",),
+        (("verified", {"method": "knn_exact"}), ("safety_net", {"method": "knn_exact"}),
+         ("gap", {"method": "knn_exact"}), ("gap", {"method": "knn_exact_cheapest"})),
+        "{0:.2f} %, {1:.2f} %, {2:.2f} %; {3:.2f} %", {"distribution": f"{name}@v1"},
+    )  # fmt: skip
+
 FIGURES = (
     Figure(W, "verify, default (geometry first, early stop): median / p90 per call", ("verify",),
            ("median", "p90"), "{0:.2f} / {1:.2f} ms CPU", {"way": "new"}),
@@ -131,6 +143,7 @@ FIGURES = (
     Figure(P, "knn_exact's median against N (labels from several starts): power law, R²", ("n_sweep",),
            ("growth_power", "growth_power_r2"), "∝ N^{0:.2f}, R² {1:.2f} (N = {ns})",
            {"method": "knn_exact"}),
+    *(_shift(name) for name in ("paper", "wide", "tall", "narrow", "tilted")),
 )  # fmt: skip
 METHODS = (
     Method("constructive", 0),
