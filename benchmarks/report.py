@@ -66,6 +66,7 @@ def _shift(name: str) -> Figure:
         "{0:.2f} %, {1:.2f} %, {2:.2f} %; {3:.2f} %", {"distribution": f"{name}@v1"},
     )  # fmt: skip
 
+
 FIGURES = (
     Figure(W, "verify, default (geometry first, early stop): median / p90 per call", ("verify",),
            ("median", "p90"), "{0:.2f} / {1:.2f} ms CPU", {"way": "new"}),
