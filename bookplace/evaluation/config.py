@@ -216,7 +216,8 @@ class EvalConfig:
         """The one test distribution of a single-distribution run (several run one by one)."""
         if len(self.test_distribution) != 1:
             raise ValueError(
-                f"a run of several test distributions {self.test_distribution} has no single one"
+                f"a run of several test distributions {self.test_distribution} has no single one: "
+                "bookplace.evaluation.evaluate runs them one by one"
             )
         return self.test_distribution[0]
         if self.mpcc_strategy:
