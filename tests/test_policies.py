@@ -232,7 +232,9 @@ def library():
     return ArrayData(np.array(theta), x=np.array(xs), binaries=np.array(bits))
 
 
-@pytest.mark.parametrize("name", ["knn_exact", "knn_exact_cheapest", "knn_miqp_exact", "coco_miqp_exact"])
+@pytest.mark.parametrize(
+    "name", ["knn_exact", "knn_exact_cheapest", "knn_exact_diverse", "knn_miqp_exact", "coco_miqp_exact"]
+)
 def test_the_exact_routes_end_in_verified_placements(name, library):
     """Learner → (pinned QP →) exact re-solve: success without the fallback on most, with it on all."""
     from bookplace import fitted_learner
@@ -362,3 +364,52 @@ def test_fallback_stages_run_in_order_and_only_the_last_counts_as_the_safety_net
     assert netted.extras["fallback_stage"] == 2 and netted.extras["fallback_used"] and netted.trials == 3
     direct = SolverPolicy(Before(), guess="x", fallback=[Never()]).solve(inst)
     assert direct.extras["fallback_stage"] == 0 and direct.trials == 1
+
+
+def test_knn_exact_diverse_answers_as_knn_exact_where_a_neighbour_verifies(library):
+    """Its first 20 candidates are knn_exact's, so it differs only where knn_exact falls back."""
+    from bookplace import fitted_learner
+
+    learner = fitted_learner("knn_exact", library)
+    plain, diverse = (
+        make_policy("knn_exact", learner=learner),
+        make_policy("knn_exact_diverse", learner=learner),
+    )
+    for i in range(6):
+        inst = sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i))
+        a, b = plain.solve(inst), diverse.solve(inst)
+        if not a.extras["fallback_used"]:
+            np.testing.assert_array_equal(a.placement, b.placement)
+            assert a.trials == b.trials
+
+
+class _FakeKNN:
+    """Proposes fixed vectors whose strongest z spell the given mode patterns, nearest first."""
+
+    def __init__(self, patterns: list[tuple[int, ...]]) -> None:
+        from solvers.model import Layout
+
+        layout = Layout(3)
+        self.rows = []
+        for pattern in patterns:
+            x = np.zeros(layout.n_vars)
+            for body, pick in enumerate(pattern):
+                x[layout.z(body, layout.modes(body)[pick])] = 1.0
+            x[0] = len(self.rows)  # every row distinct
+            self.rows.append(x)
+
+    def propose(self, theta, k):
+        return [r.copy() for r in self.rows[:k]]
+
+
+def test_mode_diverse_keeps_the_head_then_adds_each_missing_mode_pattern_once():
+    from bookplace.policies.composites import ModeDiverse
+
+    a, b, c = (0, 0, 0, 0), (1, 0, 0, 0), (0, 2, 0, 1)
+    knn = _FakeKNN([a] * 3 + [a, b, a, b, c, a, c, b])
+    out = ModeDiverse(knn, 3, head=3, extra=5, pool=11).propose(None, 8)
+    assert [x[0] for x in out] == [0, 1, 2, 4, 7]  # the head, then b's and c's nearest, a never again
+    assert len(ModeDiverse(knn, 3, head=3, extra=0, pool=11).propose(None, 8)) == 3
+    assert [x[0] for x in ModeDiverse(knn, 3, head=4, extra=1, pool=11).propose(None, 8)] == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError, match="pool >= head \\+ extra"):
+        ModeDiverse(knn, 3, head=20, extra=20, pool=30)

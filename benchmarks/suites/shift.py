@@ -27,6 +27,7 @@ METHODS = (
     "constructive",
     "knn_exact",
     "knn_exact_cheapest",
+    "knn_exact_diverse",
     "knn_miqp_exact",
     "coco_miqp_exact",
     "best_of_starts",

@@ -87,6 +87,10 @@ BUILTINS: list[dict[str, Any]] = [
     _entry("knn_exact_cheapest", "knn_exact_cheapest",
            "knn_exact with all 20 re-solves ranked: the cheapest verified neighbour (ours)",
            learner="knn_learner_x", solver="PIQP"),
+    _entry("knn_exact_diverse", "knn_exact_diverse",
+           "knn_exact, then the nearest neighbour of each mode pattern its 20 lack (20 more) before "
+           "the fallback (ours)",
+           learner="knn_learner_x", solver="PIQP"),
     _entry("knn_miqp_exact", "miqp_exact",
            "KNN's top 20 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",
            learner="knn_learner_binaries", solver="PIQP"),

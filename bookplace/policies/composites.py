@@ -242,6 +242,57 @@ class MembersWithSolutions:
         return (bits[: self.head_bits] + solutions + bits[self.head_bits :])[:k]
 
 
+class ModeDiverse:
+    """A KNN proposer's ``head`` nearest solutions, then up to ``extra`` more from its ``pool``
+    nearest: the nearest of each mode pattern (every book's strongest z) the candidates so far lack.
+
+    The first ``head`` candidates are the KNN's own, in its order, so a route answers as with the
+    KNN alone whenever one of them verifies. When none does (on shelves unlike the training ones, the
+    neighbours share their modes and all fail together), the extra ones try other modes before the
+    safety net (BENCHMARKS.md, "Outside the training distribution").
+    """
+
+    def __init__(self, knn: Any, n_books: int, head: int = 20, extra: int = 20, pool: int = 200) -> None:
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in (head, extra, pool)):
+            raise ValueError(
+                f"ModeDiverse head, extra and pool must be ints, got {head!r}, {extra!r}, {pool!r}"
+            )
+        if head < 1 or extra < 0 or pool < head + extra:
+            raise ValueError(
+                "ModeDiverse needs head >= 1, extra >= 0 and pool >= head + extra, got "
+                f"{head}, {extra}, {pool}"
+            )
+        from solvers.model import Layout
+
+        layout = Layout(int(n_books))
+        self.knn, self.head, self.extra, self.pool = knn, head, extra, pool
+        self._modes = [
+            np.array([layout.z(b, m) for m in layout.modes(b)]) for b in range(layout.n_bodies)
+        ]  # each body's z indices in x
+
+    def fit(self, data: Any) -> ModeDiverse:
+        self.knn.fit(data)
+        return self
+
+    def propose(self, theta: Any, k: int) -> list[Any]:
+        pool = self.knn.propose(theta, max(self.pool, k))
+        head = pool[: min(self.head, k)]
+        if len(pool) <= len(head) or self.extra == 0:
+            return head
+        x = np.stack(pool)
+        patterns = np.stack([x[:, idx].argmax(axis=1) for idx in self._modes], axis=1).astype(np.int8)
+        seen = {patterns[i].tobytes() for i in range(len(head))}
+        extra: list[Any] = []
+        for i in range(len(head), len(pool)):
+            key = patterns[i].tobytes()
+            if key not in seen:
+                seen.add(key)
+                extra.append(pool[i])
+                if len(extra) == self.extra:
+                    break
+        return (head + extra)[:k]
+
+
 def solver_leaves(policy: Any) -> list[Any]:
     """Every solver leaf under ``policy`` (an object with a ``model_config``), each once, in the order
     the composites' ``parts()`` list them; the one walk over a policy's structure (the model profile,

@@ -16,6 +16,7 @@ from bookplace.policies.composites import (
     Chained,
     FromConstructive,
     MembersWithSolutions,
+    ModeDiverse,
     StartedMIQP,
 )
 from bookplace.policies.mpcc_strategies import (
@@ -295,6 +296,27 @@ def knn_exact_cheapest(
     return knn_exact(
         n_books=n_books, data=data, learner=learner, k=k, rank_first=k, mpcc_step=mpcc_step, fallback=fallback
     )
+
+
+def knn_exact_diverse(
+    *,
+    n_books: int,
+    data: Any = None,
+    learner: Any,
+    k: int = 20,
+    extra: int = 20,
+    rank_first: int = 3,
+    mpcc_step: bool = False,
+    fallback: bool = True,
+) -> SolverPolicy:
+    """knn_exact's ``k`` neighbours, then up to ``extra`` more, each the nearest of a mode pattern the
+    candidates before it lack (:class:`~bookplace.policies.composites.ModeDiverse`), before the
+    safety net: the same answer as knn_exact wherever one of its ``k`` verifies."""
+    proposer = ModeDiverse(learner, n_books, head=k, extra=extra)
+    return verified_route(
+        _exact(), proposer, n_books=n_books, k=k + extra, rank_first=rank_first, mpcc_step=mpcc_step,
+        fallback=fallback,
+    )  # fmt: skip
 
 
 def miqp_exact(
