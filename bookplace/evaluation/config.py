@@ -210,6 +210,13 @@ class EvalConfig:
             raise ValueError(f"--label must be mpcc or best, got {self.label!r}")
         if self.env not in TOLERANCE_PRESETS:
             raise ValueError(f"--env must be one of {sorted(TOLERANCE_PRESETS)}, got {self.env!r}")
+        if self.mpcc_strategy:
+            from bookplace.policies.mpcc_strategies import check_strategy
+
+            try:
+                check_strategy(self.mpcc_strategy)
+            except ValueError as e:
+                raise ValueError(f"--mpcc-strategy: {e}") from None
 
     @property
     def distribution(self) -> str:
@@ -220,10 +227,3 @@ class EvalConfig:
                 "bookplace.evaluation.evaluate runs them one by one"
             )
         return self.test_distribution[0]
-        if self.mpcc_strategy:
-            from bookplace.policies.mpcc_strategies import check_strategy
-
-            try:
-                check_strategy(self.mpcc_strategy)
-            except ValueError as e:
-                raise ValueError(f"--mpcc-strategy: {e}") from None
