@@ -82,10 +82,11 @@ def test_a_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
 @pytest.mark.parametrize("name", SLOW_NO_DATA)
 def test_a_slow_policy_by_name_gives_what_evaluate_gives(name, tmp_path):
     # a time-limited answer is reproducible where the solver finishes well within its limit: SCIP
-    # (60 s) takes about a second on offsets 1 and 3, Bonmin (its own 7 s of a 10 s limit) 4.9 s on
-    # 0 and 5.1 s on 4 (2026-12-18); offset 3 took 6.7 s and one CI run lost it to the limit. Where
-    # a limit cuts the search off, the incumbent depends on the machine's speed
-    offsets = {"miqp_full": (1, 3), "miqp_full_exact": (1, 3), "bonmin": (0, 4)}.get(name, range(5))
+    # (60 s) takes about a second on offsets 1 and 3; Bonmin (its own 7 s of a 10 s limit) took 2.7 s
+    # on 6 (claimed, rejected by verify) and 0.1 s on 8, but 3.5-6.2 s on 0 and 4, where one CI run
+    # lost offset 4 to the limit (2026-12-23). Where a limit cuts the search off, the incumbent
+    # depends on the machine's speed
+    offsets = {"miqp_full": (1, 3), "miqp_full_exact": (1, 3), "bonmin": (6, 8)}.get(name, range(5))
     _same_as_evaluate(name, tmp_path, offsets=offsets)
 
 
