@@ -1,7 +1,8 @@
 """One side of ``benchmarks/run.py query_ab``: a policy of one checkout answering test queries.
 
 Run as ``python benchmarks/query_worker.py ROOT METHOD SIZE DATA_DIR`` with ROOT a checkout of
-this repository (its packages are imported from there, first on ``sys.path``). It builds the
+this repository; the caller puts ROOT first on ``PYTHONPATH``, so its packages are imported from
+there. It builds the
 policy (learners from ``DATA_DIR/n3_mpcc``'s first SIZE solved rows, or from evaluate.py's cache
 under ``DATA_DIR/learners``), answers one warm-up query, prints ``ready``, then for every line
 ``i`` on stdin solves test instance i (seed ``TEST_SEED_OFFSET + i``), judges its answer with that
@@ -19,13 +20,19 @@ from pathlib import Path
 
 def main(argv: list[str]) -> None:
     root, method, size, data_dir = Path(argv[0]).resolve(), argv[1], int(argv[2]), Path(argv[3])
-    sys.path.insert(0, str(root))
     import numpy as np
 
+    import bookplace
     from bookplace import fitted_learner, make_policy, policy_spec
     from bookplace.policies.registry import learner_cache
     from bookshelf_env import TEST_SEED_OFFSET, sample_instance, verify
     from learners.dataset import load
+
+    if root not in Path(bookplace.__file__).resolve().parents:
+        raise SystemExit(
+            f"query_worker: bookplace comes from {bookplace.__file__}, not {root}: "
+            f"put {root} first on PYTHONPATH"
+        )
 
     if policy_spec(method).needs_data:
         path = learner_cache(method, data_dir / "learners", 3, size)

@@ -21,7 +21,6 @@ import argparse
 import itertools
 import json
 import subprocess
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,13 +28,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import bookshelf_env  # noqa: E402, F401  registers BookPlace-v0
-from bookshelf_env import TEST_SEED_OFFSET, DeltaScale, Instance, sample_instance, verify  # noqa: E402
-from bookshelf_env.env import ACTION_MODES, REWARD_MODES  # noqa: E402
-from bookshelf_env.gap import default_placement  # noqa: E402
-from solvers.constructive import constructive_placement  # noqa: E402
+import bookshelf_env  # noqa: F401  registers BookPlace-v0
+from bookshelf_env import TEST_SEED_OFFSET, DeltaScale, Instance, sample_instance, verify
+from bookshelf_env.env import ACTION_MODES, REWARD_MODES
+from bookshelf_env.gap import default_placement
+from solvers.constructive import constructive_placement
 
 ALGOS = ("ppo", "sac")
 

@@ -17,6 +17,7 @@ profile table of issue 29.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -53,7 +54,8 @@ class _Side:
 
     def __init__(self, root: Path, args: Args) -> None:
         argv = [sys.executable, str(WORKER), str(root), args.method, str(args.size), str(args.data_dir)]
-        self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+        self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
         line = self.proc.stdout.readline()
         if line.strip() != "ready":
             self.proc.kill()
