@@ -146,8 +146,8 @@ def plot_shift(rows: list[dict], out: Path) -> list[Path]:
             ax.bar(at, values, width, color=color, label=label if ax is axes[0] else None)
         for i, r in enumerate(got):  # the verified rate's interval
             if r is not None:
-                lo, hi = (float(v.strip("%")) for v in r["verified_ci95"].strip("[]").split(", "))
-                axes[0].plot([at[i], at[i]], [lo, hi], color="black", lw=0.8)
+                lo, hi = wilson_interval(round(r["verified_success"] * r["n"]), r["n"])
+                axes[0].plot([at[i], at[i]], [100 * lo, 100 * hi], color="black", lw=0.8)
     for ax, title in zip(
         axes,
         ("verified success (%) [Wilson 95 %]", "safety net's share (%)", "gap to best known (%)"),
