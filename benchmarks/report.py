@@ -55,6 +55,8 @@ W, S, L = "The world (BookPlace-v0, N = 3)", "Solver pieces", "Learners and labe
 E = "The sweep (evaluate.py)"
 P = "Policy queries: this code over the code before issue 29 (bc168af), interleaved (query_ab)"
 D = "Outside the training distribution (shift; trained on 1000 rows of the paper's, labels best)"
+R = "Policy queries in one interleaved run (route; 1000 MPCC rows, 400 queries)"
+_OLD_COCO = "coco_miqp_exact[head_bits=3,n_solutions=5]"
 
 
 def _shift(name: str) -> Figure:
@@ -152,6 +154,18 @@ FIGURES = (
     Figure(P, "knn_exact's median against N (labels from several starts): power law, R²", ("n_sweep",),
            ("growth_power", "growth_power_r2"), "∝ N^{0:.2f}, R² {1:.2f} (N = {ns})",
            {"method": "knn_exact"}),
+    Figure(R, "coco_miqp_exact (6 stored solutions first) / knn_exact, median ms: each, ratio",
+           ("route",), (("median", {"method": "coco_miqp_exact"}), ("median", {"method": "knn_exact"}),
+                        ("speedup_median", {"method": "coco_miqp_exact", "over": "knn_exact:1000"})),
+           "{0:.2f} / {1:.2f} ms, {2:.2f}× knn_exact's speed", {"data": 1000},
+           run_where={"methods": ["knn_exact:1000", "coco_miqp_exact:1000",
+                                  "coco_miqp_exact:1000:head_bits=3,n_solutions=5"]}),
+    Figure(R, "the same run: coco_miqp_exact now and its old setting (3 bits, 5 solutions): verified, "
+           "median ms, mean objective", ("route",),
+           (("verified", {"method": "coco_miqp_exact"}), ("median", {"method": "coco_miqp_exact"}),
+            ("objective_mean", {"method": "coco_miqp_exact"}), ("verified", {"method": _OLD_COCO}),
+            ("median", {"method": _OLD_COCO}), ("objective_mean", {"method": _OLD_COCO})),
+           "{0:.2f} %, {1:.2f} ms, {2:.0f} px²; old {3:.2f} %, {4:.2f} ms, {5:.0f} px²", {"data": 1000}),
     *(_shift(name) for name in ("paper", "wide", "tall", "narrow", "tilted")),
 )  # fmt: skip
 METHODS = (

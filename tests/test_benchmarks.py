@@ -195,3 +195,27 @@ def test_the_shift_suite_measures_each_method_on_each_distribution(tmp_path):
     assert "shipped" in rows[("gap", "paper@v1")]["params"]["to"]  # the paper's test set: the reference
     assert "this run" in rows[("gap", "tall@v1")]["params"]["to"]  # a shifted one: the run's own best
     assert (tmp_path / "runs" / "shift.md").is_file()
+
+
+def test_route_times_a_setting_beside_the_default_under_its_own_name(tmp_path):
+    """``policy:size:key=value`` passes options to the factory; its rows name the setting, and each
+    method carries the mean objective of its verified answers."""
+    path = tmp_path / "route.jsonl"
+    out = _run("route", "--n-test", "2", "--methods", "constructive:0", "mpcc_constructive:0",
+               "mpcc_constructive:0:mpcc_strategy=ipopt", "--out", str(path))  # fmt: skip
+    assert out.returncode == 2 and "number or true/false" in out.stderr  # a string option is refused
+    out = _run("route", "--n-test", "2", "--methods", "constructive:0", "knn_exact:x", "--out", str(path))
+    assert out.returncode == 2 and "policy:size" in out.stderr
+    import train
+
+    data = tmp_path / "data"
+    assert train.main(["generate", "--n", "6", "--shard-size", "6", "--jobs", "1", "--no-progress",
+                       "--out", str(data / "n3_mpcc")]) == 0  # fmt: skip
+    out = _run("route", "--n-test", "2", "--methods", "constructive:0", "knn_exact:4",
+               "knn_exact:4:rank_first=1,k=2", "--data-dir", str(data), "--out", str(path))  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = {(r["metric"], r["params"]["method"]): r for r in _records(path) if r["kind"] == "row"}
+    assert rows[("verified", "knn_exact[rank_first=1,k=2]")]["params"]["of"] == 2
+    assert rows[("verified", "knn_exact")]["params"]["data"] == 4
+    assert rows[("objective_mean", "knn_exact")]["value"] < 0  # f = cost − Σ‖c‖², negative on N = 3
+    assert rows[("objective_mean", "constructive")]["params"]["over"] == "verified queries"

@@ -234,8 +234,10 @@ def library():
 
 
 @pytest.mark.parametrize(
-    "name", ["knn_exact", "knn_exact_cheapest", "knn_exact_diverse", "knn_miqp_exact", "coco_miqp_exact"]
-)
+    "name",
+    ["knn_exact", "knn_exact_cheapest", "knn_exact_diverse", "knn_exact_diverse_ranked", "knn_miqp_exact",
+     "coco_miqp_exact"],
+)  # fmt: skip
 def test_the_exact_routes_end_in_verified_placements(name, library):
     """Learner → (pinned QP →) exact re-solve: success without the fallback on most, with it on all."""
     from bookplace import fitted_learner
@@ -382,6 +384,26 @@ def test_knn_exact_diverse_answers_as_knn_exact_where_a_neighbour_verifies(libra
         if not a.extras["fallback_used"]:
             np.testing.assert_array_equal(a.placement, b.placement)
             assert a.trials == b.trials
+
+
+def test_knn_exact_diverse_ranked_answers_no_dearer_than_its_first_verified(library):
+    """Ranking the first 12 re-solves: wherever the rank-3 route's answer is one of those 12, the
+    ranked one's model objective is at most its."""
+    from bookplace import fitted_learner
+
+    learner = fitted_learner("knn_exact", library)
+    plain = make_policy("knn_exact_diverse", learner=learner)
+    ranked = make_policy("knn_exact_diverse_ranked", learner=learner)
+    compared = 0
+    for i in range(6):
+        inst = sample_instance(np.random.default_rng(TEST_SEED_OFFSET + i))
+        a, b = plain.solve(inst), ranked.solve(inst)
+        assert verify(inst, b.placement).success
+        if not a.extras["fallback_used"] and a.trials <= 12:
+            assert b.objective <= a.objective + 1e-6
+            assert b.trials == 12  # the 12 solved up front
+            compared += 1
+    assert compared >= 4
 
 
 class _FakeKNN:

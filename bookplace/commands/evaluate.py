@@ -36,7 +36,8 @@ ROUGH_SOLVE_S: dict[str, float] = {
     "knn_mpcc": 0.38, "knn_mpcc_verified": 0.4, "knn_mpcc_fast": 0.2, "knn_miqp": 0.034,
     "knn_miqp_verified": 0.06, "knn_miqp_polish": 0.13, "bc_mpcc": 0.5, "bc_direct": 0.01, "coco_miqp": 0.06,
     "coco_miqp_verified": 0.08, "coco_miqp_small": 0.05, "knn_exact": 0.018, "knn_exact_cheapest": 0.067,
-    "knn_miqp_exact": 0.055, "coco_miqp_exact": 0.055, "miqp_full_exact": 20.0,
+    "knn_miqp_exact": 0.055, "coco_miqp_exact": 0.02, "miqp_full_exact": 20.0, "knn_exact_diverse": 0.02,
+    "knn_exact_diverse_ranked": 0.045,
 }  # fmt: skip
 UNKNOWN_SOLVE_S = 1.0  # a method registered since (a plugin)
 LABEL_ROW_S = 0.7  # s per MPCC training row (train.py generate: 1.4 rows/s on one core, 2026-12-20)

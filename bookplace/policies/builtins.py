@@ -91,12 +91,16 @@ BUILTINS: list[dict[str, Any]] = [
            "knn_exact, then the nearest neighbour of each mode pattern its 20 lack (20 more) before "
            "the fallback (ours)",
            learner="knn_learner_x", solver="PIQP"),
+    _entry("knn_exact_diverse_ranked", "knn_exact_diverse_ranked",
+           "knn_exact_diverse with its first 12 re-solves verified cheapest first (ours; for shifted "
+           "shelves)",
+           learner="knn_learner_x", solver="PIQP"),
     _entry("knn_miqp_exact", "miqp_exact",
            "KNN's top 20 bit vectors → pinned QP (cells free) → exact re-solve → verify → fallback (ours)",
            learner="knn_learner_binaries", solver="PIQP"),
     _entry("coco_miqp_exact", "coco_miqp_exact",
-           "CoCo over modes (1000 units), each class's nearest row: its bits → pinned QP → exact re-solve, "
-           "first 5 also from its stored x; cheapest first of 8, fallback (ours)",
+           "CoCo over modes (1000 units), each class's nearest row: the first 6 rows' stored x re-solved "
+           "exactly, cheapest first, then each row's bits → pinned QP → exact re-solve, fallback (ours)",
            learner="coco_exact_learner", solver="PIQP", cache="coco_exact_modes"),
     _entry("miqp_full_exact", "miqp_full_exact", "miqp_full, then the exact re-solve from its point (ours)",
            solver="SCIP+PIQP", needs_before_scene=True),

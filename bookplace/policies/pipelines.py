@@ -319,6 +319,31 @@ def knn_exact_diverse(
     )  # fmt: skip
 
 
+def knn_exact_diverse_ranked(
+    *,
+    n_books: int,
+    data: Any = None,
+    learner: Any,
+    k: int = 20,
+    extra: int = 20,
+    rank_first: int = 12,
+    mpcc_step: bool = False,
+    fallback: bool = True,
+) -> SolverPolicy:
+    """knn_exact_diverse with its first ``rank_first`` re-solves verified cheapest first.
+
+    On a shelf unlike the training ones the nearest neighbour in Θ is a weaker guide to the cheapest
+    answer, while each candidate's exact re-solve is solved on the new shelf itself: ranking 12
+    re-solves by their own objective instead of 3 more than halves knn_exact's gap to the best known
+    on every shifted test set, for about 3× its time (BENCHMARKS.md, "Outside the training
+    distribution"; ``rank_first`` 3, 8, 12, 20 were measured).
+    """
+    return knn_exact_diverse(
+        n_books=n_books, data=data, learner=learner, k=k, extra=extra, rank_first=rank_first,
+        mpcc_step=mpcc_step, fallback=fallback,
+    )  # fmt: skip
+
+
 def miqp_exact(
     *,
     n_books: int,
@@ -371,20 +396,24 @@ def coco_miqp_exact(
     data: Any = None,
     learner: Any,
     k: int = 25,
-    head_bits: int = 3,
-    n_solutions: int = 5,
+    head_bits: int = 0,
+    n_solutions: int = 6,
     mpcc_step: bool = True,
     fallback: bool = True,
 ) -> SolverPolicy:
     """CoCo over modes, each class's nearest training row: the binary vectors of the first
     ``head_bits`` rows (pinned QP, cells free → exact re-solve) and the stored solutions of the first
-    ``n_solutions`` (exact re-solve) are solved first and verified cheapest first, then the other
-    rows' binary vectors in CoCo's order (``k`` candidates in all, 20 binary vectors by default);
-    then an MPCC from the constructive placement and the constructive placement itself.
+    ``n_solutions`` (exact re-solve) are solved first and verified cheapest first, then the rows'
+    binary vectors in CoCo's order (``k`` candidates in all); then an MPCC from the constructive
+    placement and the constructive placement itself.
 
     The levers, measured (BENCHMARKS.md, "coco_miqp_exact's levers"): mode classes with nearest
-    rows instead of 66-bit classes (mean cost at 100 training instances 780 → ≈ 400), the first 3
-    verified cheapest first, and the stored solutions beside them (≈ 400 → ≈ 285).
+    rows instead of 66-bit classes (mean cost at 100 training instances 780 → ≈ 400), the head
+    verified cheapest first, and the stored solutions beside the bits (≈ 400 → ≈ 285). Paying as it
+    goes (issue 29): a stored solution's re-solve costs about a third of a binary vector's (pinned QP
+    and re-solve) and won 275 of 300 queries among the old head of 3 bits and 5 solutions, so the
+    head is now 6 solutions and the bits come after them (``head_bits=3, n_solutions=5`` is the
+    old setting; BENCHMARKS.md, "The verified route's speed").
     """
     return verified_route(
         BitsOrSolution(_pinned_then_exact(("modes", "theta", "a")), _exact()),
