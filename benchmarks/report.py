@@ -55,17 +55,23 @@ W, S, L = "The world (BookPlace-v0, N = 3)", "Solver pieces", "Learners and labe
 E = "The sweep (evaluate.py)"
 P = "Policy queries: this code over the code before issue 29 (bc168af), interleaved (query_ab)"
 D = "Outside the training distribution (shift; trained on 1000 rows of the paper's, labels best)"
+D_MPCC = "The same, trained on 1000 rows of the paper's MPCC labels"
+SHIFTS = ("paper", "wide", "tall", "narrow", "tilted")
 R = "Policy queries in one interleaved run (route; 1000 MPCC rows, 400 queries)"
 _OLD_COCO = "coco_miqp_exact[head_bits=3,n_solutions=5]"
 
 
-def _shift(name: str) -> Figure:
+def _shift(name: str, label: str) -> Figure:
     what = "the paper's test set" if name == "paper" else f"{name}@v1"
+    knn, ranked = {"method": "knn_exact"}, {"method": "knn_exact_diverse_ranked"}
     return Figure(
-        D, f"{what}: knn_exact verified, safety net, gap; knn_exact_cheapest's gap", ("shift",),
-        (("verified", {"method": "knn_exact"}), ("safety_net", {"method": "knn_exact"}),
-         ("gap", {"method": "knn_exact"}), ("gap", {"method": "knn_exact_cheapest"})),
-        "{0:.2f} %, {1:.2f} %, {2:.2f} %; {3:.2f} %", {"distribution": f"{name}@v1"},
+        D if label == "best" else D_MPCC,
+        f"{what}: knn_exact verified, safety net, gap; knn_exact_diverse_ranked's safety net, gap",
+        ("shift",),
+        (("verified", knn), ("safety_net", knn), ("gap", knn), ("verified", ranked), ("safety_net", ranked),
+         ("gap", ranked)),
+        "{0:.2f} %, {1:.2f} %, {2:.2f} %; {3:.2f} %, {4:.2f} %, {5:.2f} %", {"distribution": f"{name}@v1"},
+        run_where={"label": label},
     )  # fmt: skip
 
 
@@ -166,7 +172,7 @@ FIGURES = (
             ("objective_mean", {"method": "coco_miqp_exact"}), ("verified", {"method": _OLD_COCO}),
             ("median", {"method": _OLD_COCO}), ("objective_mean", {"method": _OLD_COCO})),
            "{0:.2f} %, {1:.2f} ms, {2:.0f} px²; old {3:.2f} %, {4:.2f} ms, {5:.0f} px²", {"data": 1000}),
-    *(_shift(name) for name in ("paper", "wide", "tall", "narrow", "tilted")),
+    *(_shift(name, label) for label in ("best", "mpcc") for name in SHIFTS),
 )  # fmt: skip
 METHODS = (
     Method("constructive", 0),

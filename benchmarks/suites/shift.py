@@ -10,6 +10,12 @@ shipped reference on the paper's test set, the best of the run on a shifted one,
 several starts among ``--methods``, ``best_of_starts``, makes the gap mean the same there).
 
     python benchmarks/run.py shift --out benchmarks/results/shift-2026-12-23.jsonl
+    python benchmarks/run.py shift --label mpcc --folder runs/shift_mpcc --reference runs/shift \
+        --out benchmarks/results/shift-mpcc-2026-12-23.jsonl
+
+``--reference`` names earlier ``--folder``s (as evaluate.py's ``--reference``, each distribution's
+subfolder): their verified answers on the same instances lower the best known, so a run on other
+labels measures its gap to the same best known as the run it is compared with.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from pathlib import Path
 from harness import Row, share, suite
 
 from bookplace.evaluation import EvalConfig, evaluate
+from bookplace.evaluation.records import reference_objectives
 from bookplace.evaluation.shift import shift_rows
 from bookshelf_env.distributions import DISTRIBUTIONS, test_distribution
 
@@ -28,6 +35,7 @@ METHODS = (
     "knn_exact",
     "knn_exact_cheapest",
     "knn_exact_diverse",
+    "knn_exact_diverse_ranked",
     "knn_miqp_exact",
     "coco_miqp_exact",
     "best_of_starts",
@@ -47,6 +55,9 @@ class Args:
     jobs: int = field(default=1, metadata={"help": "worker processes"})
     folder: Path = field(default=Path("runs/shift"), metadata={"help": "evaluate.py --out"})
     data_dir: Path = field(default=Path("runs/data"), metadata={"help": "cache of data and learners"})
+    reference: tuple[Path, ...] = field(
+        default=(), metadata={"help": "earlier --folder runs whose answers lower each best known"}
+    )
 
     def __post_init__(self) -> None:
         if len(self.distributions) < 2:
@@ -67,11 +78,13 @@ def run(args: Args) -> list[Row]:
         data_dir=args.data_dir,
         pictures=0,
         test_distribution=args.distributions,
+        reference=tuple(Path(f) / d for f in args.reference for d in args.distributions),
     )
     records = evaluate(config)
     runs = {d: [r for r in records if r["distribution"].split("@")[0] == d] for d in args.distributions}
+    references = {d: reference_objectives(config.reference, recs) for d, recs in runs.items()}
     rows: list[Row] = []
-    for r in shift_rows(runs, args.n_books):
+    for r in shift_rows(runs, args.n_books, references if args.reference else None):
         p = {
             "method": r["method"],
             "data": r["data_size"],
