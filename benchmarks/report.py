@@ -66,7 +66,7 @@ def _shift(name: str, label: str) -> Figure:
     knn, ranked = {"method": "knn_exact"}, {"method": "knn_exact_diverse_ranked"}
     return Figure(
         D if label == "best" else D_MPCC,
-        f"{what}: knn_exact verified, safety net, gap; knn_exact_diverse_ranked's safety net, gap",
+        f"{what}: knn_exact verified, safety net, gap; knn_exact_diverse_ranked's verified, safety net, gap",
         ("shift",),
         (("verified", knn), ("safety_net", knn), ("gap", knn), ("verified", ranked), ("safety_net", ranked),
          ("gap", ranked)),

@@ -206,11 +206,13 @@ def test_route_times_a_setting_beside_the_default_under_its_own_name(tmp_path):
     assert out.returncode == 2 and "number or true/false" in out.stderr  # a string option is refused
     out = _run("route", "--n-test", "2", "--methods", "constructive:0", "knn_exact:x", "--out", str(path))
     assert out.returncode == 2 and "policy:size" in out.stderr
-    import train
-
     data = tmp_path / "data"
-    assert train.main(["generate", "--n", "6", "--shard-size", "6", "--jobs", "1", "--no-progress",
-                       "--out", str(data / "n3_mpcc")]) == 0  # fmt: skip
+    made = subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), "generate", "--n", "6", "--shard-size", "6", "--jobs", "1",
+         "--no-progress", "--out", str(data / "n3_mpcc")],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr
     out = _run("route", "--n-test", "2", "--methods", "constructive:0", "knn_exact:4",
                "knn_exact:4:rank_first=1,k=2", "--data-dir", str(data), "--out", str(path))  # fmt: skip
     assert out.returncode == 0, out.stderr

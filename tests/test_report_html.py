@@ -164,3 +164,9 @@ def test_time_boxes_hold_verified_successes_only_and_failures_apart():
         assert g["ok_ms"] == pytest.approx(ok) and len(g["failed_ms"]) == len(mine) - len(ok) == 2
     paper = {g["method"]: g["paper_ms"] for g in figures.time_groups(records) if g["data_size"] in (0, 100)}
     assert paper["knn_mpcc"] == 61.0 and paper["constructive"] is None
+
+
+def test_bars_of_methods_that_share_a_colour_differ_in_hatch():
+    names = available_policies()
+    looks = {(figures.method_style(m)["color"], figures.method_hatch(m)) for m in names}
+    assert len(looks) == len(names)

@@ -46,19 +46,29 @@ PALETTE = (
 # 12 markers (none the paper's star or triangle): with 20 colours no two of the first 60 methods share both
 MARKERS = ("o", "s", "^", "D", "P", "X", "<", ">", "h", "p", "d", "8")
 LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1, 1, 1)))
+HATCHES = ("", "//", "..", "xx")  # bars: methods past the palette's length share a colour, not a hatch
 _FAILED = "#444444"  # failed attempts in the time figure
 
 
 def method_style(method: str) -> dict[str, Any]:
     """Colour, marker and line style of ``method``, the same in every run: fixed by its place in
     :func:`bookplace.available_policies` (a name outside the registry: by a hash of the name)."""
-    order = available_policies()
-    index = order.index(method) if method in order else len(order) + zlib.crc32(method.encode()) % 997
+    index = _style_index(method)
     return {
         "color": PALETTE[index % len(PALETTE)],
         "marker": MARKERS[index % len(MARKERS)],
         "linestyle": LINESTYLES[index % len(LINESTYLES)],
     }
+
+
+def method_hatch(method: str) -> str:
+    """The bar hatch of ``method``: methods past the palette's length repeat a colour, not a hatch."""
+    return HATCHES[(_style_index(method) // len(PALETTE)) % len(HATCHES)]
+
+
+def _style_index(method: str) -> int:
+    order = available_policies()
+    return order.index(method) if method in order else len(order) + zlib.crc32(method.encode()) % 997
 
 
 def _save(fig: Any, out: Path, stem: str, dpi: int = 120) -> list[Path]:

@@ -124,7 +124,7 @@ def plot_shift(rows: list[dict], out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from bookplace.evaluation.figures import method_style
+    from bookplace.evaluation.figures import method_hatch, method_style
 
     names = list(dict.fromkeys(r["distribution"] for r in rows))
     series = list(dict.fromkeys((r["method"], r["data_size"]) for r in rows))
@@ -134,7 +134,7 @@ def plot_shift(rows: list[dict], out: Path) -> list[Path]:
     x = np.arange(len(names))
     for j, (method, size) in enumerate(series):
         label = f"{method} ({size})" if size else method
-        color = method_style(method)["color"]
+        color, hatch = method_style(method)["color"], method_hatch(method)
         got = [cells.get((method, size, d)) for d in names]
         at = x - 0.4 + width * (j + 0.5)
         for ax, key, scale in (
@@ -143,7 +143,8 @@ def plot_shift(rows: list[dict], out: Path) -> list[Path]:
             (axes[2], "avg_gap", 100),
         ):
             values = np.array([scale * r[key] if r is not None else np.nan for r in got], dtype=float)
-            ax.bar(at, values, width, color=color, label=label if ax is axes[0] else None)
+            ax.bar(at, values, width, color=color, hatch=hatch, edgecolor="white",
+                   linewidth=0, label=label if ax is axes[0] else None)  # fmt: skip
         for i, r in enumerate(got):  # the verified rate's interval
             if r is not None:
                 lo, hi = wilson_interval(round(r["verified_success"] * r["n"]), r["n"])
@@ -159,9 +160,10 @@ def plot_shift(rows: list[dict], out: Path) -> list[Path]:
     axes[0].set_ylim(0, 105)
     for ax in axes[1:]:  # shares: zero is the floor, and an all-zero panel still shows a scale
         ax.set_ylim(0, max(1.0, ax.get_ylim()[1]))
-    fig.legend(loc="lower center", ncol=min(4, len(series)), fontsize=8, bbox_to_anchor=(0.5, -0.08))
     fig.suptitle("Against the shift: trained on the paper's distribution, tested on each")
     fig.tight_layout()
+    # beside the panels, not under them: a long legend below would cover the distributions' names
+    fig.legend(loc="center left", ncol=1 if len(series) <= 16 else 2, fontsize=8, bbox_to_anchor=(1.0, 0.5))
     paths = []
     for ext in ("png", "pdf"):
         path = out / f"shift.{ext}"
