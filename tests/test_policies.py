@@ -436,3 +436,11 @@ def test_mode_diverse_keeps_the_head_then_adds_each_missing_mode_pattern_once():
     assert [x[0] for x in ModeDiverse(knn, 3, head=4, extra=1, pool=11).propose(None, 8)] == [0, 1, 2, 3, 4]
     with pytest.raises(ValueError, match="pool >= head \\+ extra"):
         ModeDiverse(knn, 3, head=20, extra=20, pool=30)
+
+
+@pytest.mark.parametrize("n_books", [0, 9, 10**300, "3", None])
+def test_make_policy_refuses_an_n_without_a_shelf_before_building_anything(n_books):
+    """A huge N once reached ModeDiverse's layout before any factory's shelf refused it (the fuzz
+    worker was killed out of memory): make_policy refuses it first, naming n_books."""
+    with pytest.raises(ValueError, match="n_books must be an int in 1..8"):
+        make_policy("knn_exact_diverse_ranked", n_books=n_books, learner=object())

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from bookplace.policies.composites import solver_leaves
+from bookshelf_env.generator import shelf_for
 from solvers.model import ModelConfig
 
 PaperRow = tuple[
@@ -254,8 +255,12 @@ def make_policy(
         ValueError: an unknown name, a data-driven policy without data or learner, bad options.
     """
     spec = policy_spec(name)
-    if not isinstance(n_books, int) or n_books < 1:
-        raise ValueError(f"n_books must be an int >= 1, got {n_books!r}")
+    try:  # every factory derives its shelf from N: refuse an N it has none for before one sizes anything
+        shelf_for(n_books)
+    except ValueError:
+        raise ValueError(
+            f"n_books must be an int in 1..8 (the N the generator has shelves for), got {n_books!r}"
+        ) from None
     if spec.needs_data and data is None and learner is None:
         raise ValueError(
             f"policy {name!r} is data-driven: pass data= (solved training instances, e.g. "
