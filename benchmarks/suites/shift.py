@@ -26,8 +26,7 @@ from pathlib import Path
 from harness import Row, share, suite
 
 from bookplace.evaluation import EvalConfig, evaluate
-from bookplace.evaluation.records import reference_objectives
-from bookplace.evaluation.shift import shift_rows
+from bookplace.evaluation.shift import shift_references, shift_rows
 from bookshelf_env.distributions import DISTRIBUTIONS, test_distribution
 
 METHODS = (
@@ -82,9 +81,8 @@ def run(args: Args) -> list[Row]:
     )
     records = evaluate(config)
     runs = {d: [r for r in records if r["distribution"].split("@")[0] == d] for d in args.distributions}
-    references = {d: reference_objectives(config.reference, recs) for d, recs in runs.items()}
     rows: list[Row] = []
-    for r in shift_rows(runs, args.n_books, references if args.reference else None):
+    for r in shift_rows(runs, args.n_books, shift_references(config.reference, runs)):
         p = {
             "method": r["method"],
             "data": r["data_size"],

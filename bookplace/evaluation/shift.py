@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bookplace.evaluation.records import reference_objectives
 from bookplace.evaluation.tables import gap_reference, method_groups, objective_gap, wilson_interval
 
 SHIFT_COLUMNS = (
@@ -39,6 +40,12 @@ SHIFT_COLUMNS = (
 def _share(k: int, n: int) -> tuple[float, str]:
     lo, hi = wilson_interval(k, n)
     return k / n, f"[{lo:.1%}, {hi:.1%}]"
+
+
+def shift_references(folders: tuple[Path, ...], runs: dict[str, list[dict]]) -> dict[str, dict[int, float]]:
+    """Each distribution's seed -> best known objective from the ``--reference`` ``folders``' records
+    on its instances (matched on Θ, so another distribution's never count); empty without folders."""
+    return {name: reference_objectives(folders, records) for name, records in runs.items()} if folders else {}
 
 
 def shift_rows(

@@ -38,7 +38,7 @@ from bookplace.evaluation.identity import (
 )
 from bookplace.evaluation.records import InputError, load_done, record_key, reference_objectives
 from bookplace.evaluation.report import write_report
-from bookplace.evaluation.shift import shift_rows, write_shift
+from bookplace.evaluation.shift import shift_references, shift_rows, write_shift
 from bookplace.evaluation.tables import summarise, write_summary
 from bookplace.evaluation.testset import test_set
 from bookplace.evaluation.training import (
@@ -168,15 +168,12 @@ def evaluate_shifts(args: EvalConfig) -> list[dict]:
     for name in args.test_distribution:
         print(f"== test distribution {name}: {test_distribution(name).description}")
         runs[name] = evaluate(replace(args, out=args.out / name, test_distribution=(name,)))
-    references = {
-        name: reference_objectives(args.reference, records)
-        for name, records in runs.items()
-        if args.reference
-    }
     header = summary_header(args.model, args.env, args.test_distribution).replace(
         "# Evaluation summary", "# Against the shift"
     )
-    table = write_shift(shift_rows(runs, args.n_books, references), args.out, header)
+    table = write_shift(
+        shift_rows(runs, args.n_books, shift_references(args.reference, runs)), args.out, header
+    )
     print(
         "\n"
         + table
