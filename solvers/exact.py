@@ -221,13 +221,31 @@ class _Structure:
             self._buffer.set_res(i, memoryview(res))
         self.A_eq, self.G = _csc(jac_eq.sparsity()), _csc(jac_in.sparsity())
         self.G_row = self.G.indices.copy()  # ineq-block row of each nonzero
+        self._patterns: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.P_upper = sp.triu(sp.csc_matrix(ca.DM(hess).sparse()), format="csc")
         lbx, ubx = model.bounds()
         self.x_lb, self.x_ub = lbx[self.free], ubx[self.free]
         # ---- what fix() reads: each body's mode binaries, and the edges of every pair's axes ----
         self.mode_names = tuple(lay.modes(b) for b in range(nb))
         self.mode_index = tuple(np.array([lay.z(b, m) for m in lay.modes(b)]) for b in range(nb))
+        width = max(len(idx) for idx in self.mode_index)
+        # (bodies, most modes) z indices, a short row padded with its last entry and masked by mode_pad
+        self.mode_matrix = np.array([np.pad(i, (0, width - len(i)), mode="edge") for i in self.mode_index])
+        self.mode_pad = np.array([[k >= len(i) for k in range(width)] for i in self.mode_index])
+        self.bodies = np.arange(nb)
         self.axes = axis_candidates(self.pairs)
+
+    def pattern(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For the one-hot modes ``z``: which rows are enforced (all rows, the inequality rows, the
+        inequality Jacobian's nonzeros), and the enforced rows no variable enters. Kept per pattern."""
+        key = z.tobytes()
+        known = self._patterns.get(key)
+        if known is None:
+            active = gates_hold(self.gate_z, self.gate_req, z)
+            on = active[self.ineq_rows]
+            const_on = self.const_rows[active[self.const_rows]]
+            known = self._patterns[key] = (active, on, on[self.G_row], const_on)
+        return known
 
     def coefficient_values(self, w: np.ndarray, theta: np.ndarray) -> list[np.ndarray]:
         """``coefficients(w, Θ)`` as four arrays (the equality and inequality Jacobians' nonzeros,
@@ -258,6 +276,7 @@ class ExactResolver:
         self.model_config = model_config or ModelConfig()
         self._structures: dict[tuple, _Structure] = {}
         self._solvers: dict[tuple, Any] = {}
+        self._last_ranges: tuple[tuple, dict[tuple[int, int], tuple[float, float]]] | None = None
 
     def model_for(self, instance: Instance) -> BookshelfModel:
         """The MIBLP this resolver uses for the instance's N and shelf."""
@@ -284,28 +303,11 @@ class ExactResolver:
             ValueError: ``guess`` is not a finite vector of the model's length.
         """
         st = self._structure(instance)
-        model, lay = st.model, st.model.layout
-        x = model.check_x(guess)
-        modes, z = _strongest_modes(st, x)
-        thetas, clipped = np.zeros(lay.n_bodies), []
+        x = st.model.check_x(guess)
+        modes, z, picks = _strongest_modes(st, x)
         raw = np.arctan2(x[st.rot[:, 2]], x[st.rot[:, 0]])
-        for b, mode in enumerate(modes):
-            on_neighbour = (mode == "KL" and b > 0) or (mode == "KR" and b < model.n_books - 1)
-            margin = model.config.lean_com_margin
-            leaning = mode in ("KL", "KR") and (on_neighbour or margin is not None)
-            min_lean = min_lean_angle(*instance.sizes[b], margin or 0.0) if leaning else 0.0
-            rest_tilt = None
-            if model.config.floor_offset is not None and mode in ("UP", "LL", "LR"):
-                # a resting book within floor_offset of its height: tilting lifts its centre by
-                # (half the side it turns over) · sin(tilt), which must stay inside the row
-                half_side = instance.sizes[b][0 if mode == "UP" else 1] / 2
-                room = 0.9 * (model.floor_offset - model.config.solver_margin)
-                rest_tilt = float(np.arcsin(min(1.0, room / half_side)))
-            thetas[b] = clip_angle(
-                float(raw[b]), *mode_angle_range(mode, model.config.angle_offset, min_lean, rest_tilt)
-            )
-            if thetas[b] != raw[b]:
-                clipped.append(b)
+        thetas = clip_angles(raw, *self._angle_ranges(st, instance, picks))
+        clipped = np.nonzero(thetas != raw)[0].tolist()
         normals, sources = self._normals(st, instance, x, modes, thetas)
         return {
             "modes": modes,
@@ -316,12 +318,45 @@ class ExactResolver:
             "normal_sources": tuple(sources),
         }
 
+    def _angle_ranges(
+        self, st: _Structure, instance: Instance, picks: list[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each body's θ bounds (:func:`mode_angle_range`) in its picked mode (an index into its
+        modes) on this instance. Kept for the last instance: its candidates share them."""
+        key = (id(st), instance.sizes.tobytes())
+        if self._last_ranges is None or self._last_ranges[0] != key:
+            self._last_ranges = (key, {})
+        known = self._last_ranges[1]
+        bounds = [known.get((b, m)) or self._angle_range(st, instance, b, m) for b, m in enumerate(picks)]
+        for b, m in enumerate(picks):
+            known[b, m] = bounds[b]
+        lo, hi = np.array(bounds).T
+        return lo, hi
+
+    @staticmethod
+    def _angle_range(st: _Structure, instance: Instance, b: int, m: int) -> tuple[float, float]:
+        model, mode = st.model, st.mode_names[b][m]
+        margin = model.config.lean_com_margin
+        on_neighbour = (mode == "KL" and b > 0) or (mode == "KR" and b < model.n_books - 1)
+        leaning = mode in ("KL", "KR") and (on_neighbour or margin is not None)
+        min_lean = min_lean_angle(*instance.sizes[b], margin or 0.0) if leaning else 0.0
+        rest_tilt = None
+        if model.config.floor_offset is not None and mode in ("UP", "LL", "LR"):
+            # a resting book within floor_offset of its height: tilting lifts its centre by
+            # (half the side it turns over) · sin(tilt), which must stay inside the row
+            half_side = instance.sizes[b][0 if mode == "UP" else 1] / 2
+            room = 0.9 * (model.floor_offset - model.config.solver_margin)
+            rest_tilt = float(np.arcsin(min(1.0, room / half_side)))
+        return mode_angle_range(mode, model.config.angle_offset, min_lean, rest_tilt)
+
     def _normals(
         self, st: _Structure, instance: Instance, x: np.ndarray, modes: tuple[str, ...], thetas: np.ndarray
     ) -> tuple[np.ndarray, list[str]]:
         source = self.settings.normals
         with np.errstate(all="ignore"):  # far-off guesses may overflow: non-finite axes are dropped
-            own_verts = vertices(instance.sizes, np.column_stack([x[st.pos], thetas]))
+            poses = np.empty((len(thetas), 3))
+            poses[:, :2], poses[:, 2] = x[st.pos], thetas
+            own_verts = vertices(instance.sizes, poses)
             mix = separating_axes(own_verts, st.pairs, st.axes)
             if source == "vertices":
                 normals = separating_axes(x[st.vert], st.pairs, st.axes)
@@ -332,11 +367,12 @@ class ExactResolver:
             else:
                 normals = mix.copy()
         sources = [source] * len(st.pairs)
-        for j in np.nonzero(~np.isfinite(normals).all(axis=1))[0]:
+        finite = np.isfinite(normals)
+        for j in () if finite.all() else np.nonzero(~finite.all(axis=1))[0]:
             normals[j], sources[j] = mix[j], "mix"
             if not np.all(np.isfinite(normals[j])):
                 normals[j], sources[j] = (1.0, 0.0), "default"
-        if self.settings.lean_normals != "none":
+        if self.settings.lean_normals != "none" and ("KL" in modes or "KR" in modes):
             self._lean_normals(st, modes, thetas, own_verts, normals, sources, instance.sizes[:, 1])
         return normals, sources
 
@@ -402,25 +438,24 @@ class ExactResolver:
         theta = instance.theta
         x = np.zeros(lay.n_vars)
         c, s = np.cos(fixed["theta"]), np.sin(fixed["theta"])
-        x[st.rot] = np.column_stack([c, -s, s, c])
+        x[st.rot[:, 0]], x[st.rot[:, 1]], x[st.rot[:, 2]], x[st.rot[:, 3]] = c, -s, s, c
         x[st.normal] = fixed["normals"]
         x[lay.z_slice] = fixed["z"]
         a_eq, a_in, g0, q = st.coefficient_values(x[st.fixed], theta)
         # rows of modes that are off are dropped: kept in PIQP's pattern as 0 ≤ 1 (zero coefficients)
-        active = gates_hold(st.gate_z, st.gate_req, fixed["z"])
-        on = active[st.ineq_rows]
+        active, on, on_nz, const_on = st.pattern(fixed["z"])
         b_eq = st.lb[st.eq_rows] - g0[st.eq_rows]
         h_l = np.where(on, st.lb[st.ineq_rows] - g0[st.ineq_rows], -np.inf)
         h_u = np.where(on, st.ub[st.ineq_rows] - g0[st.ineq_rows], 1.0)
         A_eq, G = st.A_eq, st.G
         A_eq.data[:] = a_eq
-        G.data[:] = np.where(on[st.G_row], a_in, 0.0)
+        G.data[:] = np.where(on_nz, a_in, 0.0)
         status, u, solver_time, iters = self._piqp(instance, st, q, A_eq, b_eq, G, h_l, h_u)
-        finite = bool(np.all(np.isfinite(u)))
+        finite = bool(np.isfinite(u).all())
         residual = exact = np.inf
         if finite:
             x[st.free] = u
-            r = st.const_rows[active[st.const_rows]]
+            r = const_on
             gu = G @ u
             rows = max(
                 np.max(np.abs(A_eq @ u - b_eq), initial=0.0),
@@ -434,7 +469,8 @@ class ExactResolver:
         placement = objective = worst = None
         violations: dict[str, float] = {}
         if finite:
-            placement = np.column_stack([x[st.pos], np.arctan2(x[st.rot[:, 2]], x[st.rot[:, 0]])])
+            placement = np.empty((lay.n_bodies, 3))
+            placement[:, :2], placement[:, 2] = x[st.pos], np.arctan2(x[st.rot[:, 2]], x[st.rot[:, 0]])
             objective = float(model.objective(x, theta))
             worst = exact
             if self.settings.exact_violations:
@@ -491,6 +527,17 @@ def clip_angle(theta: float, lo: float, hi: float) -> float:
     return best
 
 
+def clip_angles(theta: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """:func:`clip_angle` of each entry (the same picks: θ, θ − π, θ + π, the first nearest)."""
+    cand = theta[:, None] + _HALF_TURNS
+    clipped = np.minimum(np.maximum(cand, lo[:, None]), hi[:, None])
+    pick = np.abs(clipped - cand).argmin(axis=1)
+    return clipped[np.arange(len(theta)), pick]
+
+
+_HALF_TURNS = np.array([0.0, -np.pi, np.pi])
+
+
 def min_lean_angle(width: float, height: float, margin: float = 0.0) -> float:
     """The least tilt (rad) at which a W × H book's centre sits ``margin`` px past its floor pivot.
 
@@ -531,24 +578,27 @@ def mode_angle_range(
     return ranges[mode]
 
 
-def _strongest_modes(st: _Structure, x: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:
-    """``Layout.strongest_modes`` on the structure's index arrays (the same picks, ties included)."""
-    z_start = st.model.layout.z_start
-    modes, z = [], np.zeros(st.model.layout.n_binaries)
-    for names, idx in zip(st.mode_names, st.mode_index, strict=True):
-        pick = int(np.argmax(x[idx]))
-        modes.append(names[pick])
-        z[idx[pick] - z_start] = 1.0
-    return tuple(modes), z
+def _strongest_modes(st: _Structure, x: np.ndarray) -> tuple[tuple[str, ...], np.ndarray, list[int]]:
+    """``Layout.strongest_modes`` on the structure's index arrays (the same picks, ties included),
+    and each body's pick as an index into its modes."""
+    values = np.where(st.mode_pad, -np.inf, x[st.mode_matrix])
+    picks = values.argmax(axis=1)
+    z = np.zeros(st.model.layout.n_binaries)
+    z[st.mode_matrix[st.bodies, picks] - st.model.layout.z_start] = 1.0
+    picks = picks.tolist()
+    return tuple([names[p] for names, p in zip(st.mode_names, picks, strict=True)]), z, picks
 
 
 class AxisCandidates(NamedTuple):
-    """:func:`separating_axes`' 16 candidate axes of each of P pairs, as index arrays: ``axis`` (P, 8)
-    the flat edge indices (4·book + edge) of l's four edges then r's; ``book``, ``edge``, ``sign``
-    (P, 16) each candidate's book, edge and orientation, in the order l's normals, their negatives,
-    r's, theirs."""
+    """:func:`separating_axes`' 16 candidate axes of each of P pairs (l, r), as (P, 16) index arrays
+    in the order l's four edge normals, their negatives, r's, theirs: ``axis`` the flat edge index
+    (4·book + edge) of the candidate's normal, ``low`` / ``high`` the books whose projections give
+    its gap min aᵀv_low − max aᵀv_high (r then l for a normal as it is, l then r negated), ``book``,
+    ``edge``, ``sign`` the book and edge the normal comes from and its orientation."""
 
     axis: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
     book: np.ndarray
     edge: np.ndarray
     sign: np.ndarray
@@ -557,11 +607,22 @@ class AxisCandidates(NamedTuple):
 def axis_candidates(pairs: np.ndarray) -> AxisCandidates:
     """The :class:`AxisCandidates` of ``pairs`` ((P, 2) book indices, left then right)."""
     pairs = np.asarray(pairs)
-    axis = (4 * np.repeat(pairs, 4, axis=1) + np.tile(np.arange(4), 2)).astype(np.intp)
     book = np.repeat(pairs, 8, axis=1)  # l eight times, then r
     edge = np.broadcast_to(np.tile(np.arange(4), 4), book.shape)
     sign = np.broadcast_to(np.repeat([1.0, -1.0, 1.0, -1.0], 4), book.shape)
-    return AxisCandidates(axis, book, edge, sign)
+    left, right = np.repeat(pairs[:, :1], 16, axis=1), np.repeat(pairs[:, 1:], 16, axis=1)
+    plus = sign > 0
+    return AxisCandidates(
+        (4 * book + edge).astype(np.intp),
+        np.where(plus, right, left),
+        np.where(plus, left, right),
+        book,
+        edge,
+        sign,
+    )
+
+
+_NEXT_CORNER = np.array([1, 2, 3, 0])
 
 
 def separating_axes(
@@ -584,26 +645,21 @@ def separating_axes(
     Returns:
         (P, 2) normals.
     """
-    pairs = np.asarray(pairs)
     cand = candidates if candidates is not None else axis_candidates(pairs)
-    edges = verts[:, [1, 2, 3, 0]] - verts
+    edges = verts[:, _NEXT_CORNER] - verts
     normal = np.empty_like(edges)
-    normal[..., 0], normal[..., 1] = -edges[..., 1], edges[..., 0]
+    normal[..., 0] = -edges[..., 1]
+    normal[..., 1] = edges[..., 0]
     length = np.sqrt(normal[..., 0] * normal[..., 0] + normal[..., 1] * normal[..., 1])
     ok = length > _MIN_NORM
     normal /= np.where(ok, length, 1.0)[..., None]
     flat = normal.reshape(-1, 2)
     proj = verts[..., :1] * flat[:, 0] + verts[..., 1:] * flat[:, 1]  # (B, 4 corners, 4B normals)
     hi, lo = proj.max(axis=1), proj.min(axis=1)
-    left, right = pairs[:, :1], pairs[:, 1:]
-    plus = lo[right, cand.axis] - hi[left, cand.axis]  # (P, 8): l's normals, then r's
-    minus = lo[left, cand.axis] - hi[right, cand.axis]  # the same normals negated
-    gap = np.concatenate([plus[:, :4], minus[:, :4], plus[:, 4:], minus[:, 4:]], axis=1)
-    valid = ok.reshape(-1)[cand.axis]
-    valid = np.concatenate([valid[:, :4], valid[:, :4], valid[:, 4:], valid[:, 4:]], axis=1)
-    gap = np.where(valid & np.isfinite(gap), gap, -np.inf)
-    best = np.argmax(gap, axis=1)
-    rows = np.arange(len(pairs))
-    out = cand.sign[rows, best, None] * normal[cand.book[rows, best], cand.edge[rows, best]]
+    gap = lo[cand.low, cand.axis] - hi[cand.high, cand.axis]  # (P, 16)
+    gap[~(ok.reshape(-1)[cand.axis] & np.isfinite(gap))] = -np.inf
+    best = gap.argmax(axis=1)
+    rows = np.arange(len(gap))
+    out = cand.sign[rows, best, None] * flat[cand.axis[rows, best]]
     out[~np.isfinite(gap[rows, best])] = np.nan
     return out

@@ -75,5 +75,10 @@ class PersistentPIQP:
             res = solver.result
         except (RuntimeError, ValueError, TypeError, AttributeError, KeyError) as e:
             raise SolverError(f"PIQP failed on {self.what} ({type(e).__name__}: {e})") from e
-        name = str(status).split(".")[-1].lower().replace("piqp_", "")
+        name = _STATUS_NAMES.get(status)
+        if name is None:
+            name = _STATUS_NAMES[status] = str(status).split(".")[-1].lower().replace("piqp_", "")
         return name, np.array(res.x), seconds, int(res.info.iter)
+
+
+_STATUS_NAMES: dict[Any, str] = {}  # PIQP's status enum -> its lower-case name ("solved")

@@ -259,7 +259,41 @@ def test_the_strongest_modes_are_the_layouts_ties_included(solved):
         x = rng.normal(size=lay.n_vars)
         if trial % 2:
             x[lay.z_slice] = rng.integers(0, 2, lay.n_binaries)  # ties: the first in mode order
-        modes, z = _strongest_modes(st, x)
+        modes, z, _ = _strongest_modes(st, x)
         ref_modes, ref_z = lay.strongest_modes(x)
         assert modes == ref_modes
         np.testing.assert_array_equal(z, ref_z)
+
+
+def test_clip_angles_picks_what_clip_angle_picks_entry_by_entry():
+    """The vectorised clip (every body of a candidate at once) against the scalar one, ties and
+    half turns included: the same float, bit for bit."""
+    from solvers.exact import clip_angles
+
+    rng = np.random.default_rng(3)
+    modes = ("UP", "LL", "LR", "KL", "KR")
+    for trial in range(300):
+        edges = rng.choice([np.pi / 2, -np.pi / 2, 0.0, np.pi], 5)
+        theta = edges if trial % 3 == 0 else rng.uniform(-4, 4, 5)
+        ranges = [
+            mode_angle_range(m, 0.05, min_lean=float(rng.uniform(0, 1)) if trial % 2 else 0.0,
+                             rest_tilt=0.02 if trial % 5 == 0 else None)
+            for m in rng.choice(modes, 5)
+        ]  # fmt: skip
+        lo, hi = np.array(ranges).T
+        expected = [clip_angle(float(t), a, b) for t, a, b in zip(theta, lo, hi, strict=True)]
+        assert clip_angles(theta, lo, hi).tolist() == expected
+
+
+def test_the_kept_angle_ranges_follow_the_instance(solved):
+    """One resolver across instances of other sizes, back and forth, fixes what a fresh one fixes
+    (the mode ranges kept for the last instance are not carried to the next)."""
+    resolver = ExactResolver()
+    order = [0, 1, 0, 2, 2, 1]
+    for k in order:
+        inst, mpcc = solved[k]
+        for guess in (mpcc.x, solved[(k + 1) % len(solved)][1].x):
+            kept, fresh = resolver.fix(inst, guess), ExactResolver().fix(inst, guess)
+            np.testing.assert_array_equal(kept["theta"], fresh["theta"])
+            np.testing.assert_array_equal(kept["normals"], fresh["normals"])
+            assert kept["clipped"] == fresh["clipped"] and kept["modes"] == fresh["modes"]
