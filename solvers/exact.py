@@ -247,12 +247,12 @@ class _Structure:
             known = self._patterns[key] = (active, on, on[self.G_row], const_on)
         return known
 
-    def coefficient_values(self, w: np.ndarray, theta: np.ndarray) -> list[np.ndarray]:
+    def coefficient_values(self, w: np.ndarray, theta: np.ndarray, copy: bool = True) -> list[np.ndarray]:
         """``coefficients(w, Θ)`` as four arrays (the equality and inequality Jacobians' nonzeros,
-        g0, q), fresh copies."""
+        g0, q): fresh copies, or with ``copy=False`` the kept buffers the next call overwrites."""
         self.w_in[:], self.theta_in[:] = w, theta
         self._evaluate()
-        return [out.copy() for out in self.coef_out]
+        return [out.copy() for out in self.coef_out] if copy else self.coef_out
 
 
 def _csc(sparsity: ca.Sparsity) -> sp.csc_matrix:
@@ -441,7 +441,7 @@ class ExactResolver:
         x[st.rot[:, 0]], x[st.rot[:, 1]], x[st.rot[:, 2]], x[st.rot[:, 3]] = c, -s, s, c
         x[st.normal] = fixed["normals"]
         x[lay.z_slice] = fixed["z"]
-        a_eq, a_in, g0, q = st.coefficient_values(x[st.fixed], theta)
+        a_eq, a_in, g0, q = st.coefficient_values(x[st.fixed], theta, copy=False)  # used before the next
         # rows of modes that are off are dropped: kept in PIQP's pattern as 0 ≤ 1 (zero coefficients)
         active, on, on_nz, const_on = st.pattern(fixed["z"])
         b_eq = st.lb[st.eq_rows] - g0[st.eq_rows]

@@ -188,3 +188,18 @@ def test_rows_flagged_bilinear_are_exactly_the_nonlinear_ones():
     parts = {r.part for r in rows if r.bilinear}
     assert parts == {"C", "E", "F", "K1", "L1"}
     assert {r.part for r in rows if r.family == "K"} == {"K1", "K2", "K3"}
+
+
+@pytest.mark.parametrize("n_books", [2, 3, 5])
+def test_the_numeric_objective_is_the_generic_one_bit_for_bit(n_books):
+    """``objective`` of a float array takes a fast path: the same float as the generic path (the
+    one symbolic x takes), here fed the same numbers as a list."""
+    from bookshelf_env import GeneratorConfig, sample_instance
+
+    rng = np.random.default_rng(n_books)
+    for seed in range(20):
+        inst = sample_instance(np.random.default_rng(seed), GeneratorConfig(n_books=n_books))
+        model = BookshelfModel.for_instance(inst)
+        x = rng.normal(scale=100, size=model.layout.n_vars)
+        fast, generic = model.objective(x, inst.theta), model.objective(list(x), inst.theta)
+        assert fast == generic and type(fast) is type(generic) is np.float64
