@@ -221,3 +221,16 @@ def test_route_times_a_setting_beside_the_default_under_its_own_name(tmp_path):
     assert rows[("verified", "knn_exact")]["params"]["data"] == 4
     assert rows[("objective_mean", "knn_exact")]["value"] < 0  # f = cost − Σ‖c‖², negative on N = 3
     assert rows[("objective_mean", "constructive")]["params"]["over"] == "verified queries"
+
+
+def test_the_labels_suite_splits_ipopts_share_of_a_best_label(tmp_path):
+    """--ipopt-share: IPOPT's own clock counted over every MPCC start of the rows, a share of the
+    rows' wall time, and the ceiling it sets (1 / share)."""
+    path = tmp_path / "labels.jsonl"
+    out = _run("labels", "--ipopt-share", "2", "--out", str(path))
+    assert out.returncode == 0, out.stderr
+    rows = {r["metric"]: r for r in _records(path)[1:]}
+    ipopt, evaluations = rows["ipopt_wall_share"]["value"], rows["nlp_evaluation_share"]["value"]
+    assert rows["ipopt_wall_share"]["params"]["mpcc_solves"] >= 2  # two starts are MPCCs per row
+    assert 0 < evaluations < ipopt < 100
+    assert rows["speedup_ceiling"]["value"] == pytest.approx(100 / ipopt)

@@ -11,10 +11,15 @@ carries MPCC multipliers, the cost saved over the manual-guess MPCC where both v
 per core of the last ``train.py generate`` on the folder. With ``--mpcc DIR`` the stored MPCC
 labels of the same seeds are compared. With ``--interleave K``: one row of each label
 (``bookplace.collect.label_instance``: generation, solves, verifies, pinned QP) on seeds 0..K-1
-in one process, alternating which label goes first; rows/s/core is 1 / the mean.
+in one process, alternating which label goes first; rows/s/core is 1 / the mean. With
+``--ipopt-share K``: the best label on seeds 1..K, and the share of its rows' wall time spent in
+IPOPT's own solve calls (casadi's ``t_wall_total`` of every MPCC start) and, of that, in the NLP's
+function evaluations; one over the IPOPT share bounds how much faster a row can get while IPOPT
+does the same work (issue 29, item 4).
 
     python benchmarks/run.py labels --best runs/data/n3_best --mpcc runs/data/n3_mpcc
     python benchmarks/run.py labels --interleave 300 --n-books 3
+    python benchmarks/run.py labels --ipopt-share 60
 """
 
 from __future__ import annotations
@@ -37,11 +42,12 @@ class Args:
     best: Path | None = field(default=None, metadata={"help": "a train.py generate --label best folder"})
     mpcc: Path | None = field(default=None, metadata={"help": "an mpcc-labelled dataset to compare"})
     interleave: int = field(default=0, metadata={"help": "time both labels on this many seeds"})
-    n_books: int = field(default=3, metadata={"help": "N for --interleave"})
+    n_books: int = field(default=3, metadata={"help": "N for --interleave and --ipopt-share"})
+    ipopt_share: int = field(default=0, metadata={"help": "best-label rows to split IPOPT's time from"})
 
     def __post_init__(self) -> None:
-        if self.best is None and self.interleave < 1:
-            raise ValueError("labels needs --best DIR or --interleave K (K >= 1)")
+        if self.best is None and self.interleave < 1 and self.ipopt_share < 1:
+            raise ValueError("labels needs --best DIR, --interleave K or --ipopt-share K (K >= 1)")
 
 
 def _rate(metric: str, k: int, n: int, **params: object) -> list[Row]:
@@ -153,10 +159,52 @@ def interleaved(n_books: int, n_seeds: int) -> list[Row]:
     return rows
 
 
+_STAT_EVALS = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g", "t_wall_nlp_hess_l")
+
+
+def ipopt_share(n_books: int, n_seeds: int) -> list[Row]:
+    """The best label's rows on seeds 1..n_seeds: the share of their wall time in IPOPT's solves."""
+    from solvers.mpcc import MPCCSolver
+
+    spent = {"ipopt": 0.0, "evaluations": 0.0, "solves": 0}
+    plain = MPCCSolver.solve
+
+    def counted(self: MPCCSolver, instance: object, guess: object = "manual", trial: int = 1) -> object:
+        res = plain(self, instance, guess, trial)
+        for built in self._built.values():  # the NLP just solved is the one whose clock matches
+            stats = built.solver.stats()
+            if stats.get("t_wall_total") == res.solver_time:
+                spent["ipopt"] += res.solver_time
+                spent["evaluations"] += sum(float(stats.get(k, 0.0)) for k in _STAT_EVALS)
+                spent["solves"] += 1
+                break
+        return res
+
+    label_instance(0, n_books, "best")  # builds the solvers: not timed
+    MPCCSolver.solve = counted  # type: ignore[method-assign]
+    try:
+        start = time.perf_counter()
+        for seed in range(1, n_seeds + 1):
+            label_instance(seed, n_books, "best")
+        wall = time.perf_counter() - start
+    finally:
+        MPCCSolver.solve = plain  # type: ignore[method-assign]
+    p = {"label": "best", "n_books": n_books, "seeds": n_seeds, "mpcc_solves": spent["solves"]}
+    share_ipopt = spent["ipopt"] / wall
+    return [
+        Row("ipopt_wall_share", 100 * share_ipopt, "%", p),
+        Row("nlp_evaluation_share", 100 * spent["evaluations"] / wall, "%", p),
+        Row("rows_per_s_per_core", n_seeds / wall, "rows/s/core", p),
+        Row("speedup_ceiling", 1 / share_ipopt, "x", {**p, "what": "if only IPOPT's solves were left"}),
+    ]
+
+
 @suite("labels", Args)
 def run(args: Args) -> list[Row]:
     """A best-labelled dataset's summary, and/or the mpcc and best labels timed alternately."""
     rows = summary(args.best, args.mpcc) if args.best is not None else []
     if args.interleave >= 1:
         rows += interleaved(args.n_books, args.interleave)
+    if args.ipopt_share >= 1:
+        rows += ipopt_share(args.n_books, args.ipopt_share)
     return rows
