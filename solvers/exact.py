@@ -221,30 +221,29 @@ class _Structure:
             self._buffer.set_res(i, memoryview(res))
         self.A_eq, self.G = _csc(jac_eq.sparsity()), _csc(jac_in.sparsity())
         self.G_row = self.G.indices.copy()  # ineq-block row of each nonzero
-        self._patterns: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._patterns: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.P_upper = sp.triu(sp.csc_matrix(ca.DM(hess).sparse()), format="csc")
         lbx, ubx = model.bounds()
         self.x_lb, self.x_ub = lbx[self.free], ubx[self.free]
         # ---- what fix() reads: each body's mode binaries, and the edges of every pair's axes ----
         self.mode_names = tuple(lay.modes(b) for b in range(nb))
-        self.mode_index = tuple(np.array([lay.z(b, m) for m in lay.modes(b)]) for b in range(nb))
-        width = max(len(idx) for idx in self.mode_index)
+        mode_index = [[lay.z(b, m) for m in lay.modes(b)] for b in range(nb)]
+        width = max(len(idx) for idx in mode_index)
         # (bodies, most modes) z indices, a short row padded with its last entry and masked by mode_pad
-        self.mode_matrix = np.array([np.pad(i, (0, width - len(i)), mode="edge") for i in self.mode_index])
-        self.mode_pad = np.array([[k >= len(i) for k in range(width)] for i in self.mode_index])
+        self.mode_matrix = np.array([np.pad(i, (0, width - len(i)), mode="edge") for i in mode_index])
+        self.mode_pad = np.array([[k >= len(i) for k in range(width)] for i in mode_index])
         self.bodies = np.arange(nb)
         self.axes = axis_candidates(self.pairs)
 
-    def pattern(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """For the one-hot modes ``z``: which rows are enforced (all rows, the inequality rows, the
-        inequality Jacobian's nonzeros), and the enforced rows no variable enters. Kept per pattern."""
+    def pattern(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For the one-hot modes ``z``: which inequality rows and which of their Jacobian's nonzeros
+        are enforced, and the enforced rows no variable enters. Kept per pattern."""
         key = z.tobytes()
         known = self._patterns.get(key)
         if known is None:
             active = gates_hold(self.gate_z, self.gate_req, z)
             on = active[self.ineq_rows]
-            const_on = self.const_rows[active[self.const_rows]]
-            known = self._patterns[key] = (active, on, on[self.G_row], const_on)
+            known = self._patterns[key] = (on, on[self.G_row], self.const_rows[active[self.const_rows]])
         return known
 
     def coefficient_values(self, w: np.ndarray, theta: np.ndarray, copy: bool = True) -> list[np.ndarray]:
@@ -327,10 +326,10 @@ class ExactResolver:
         if self._last_ranges is None or self._last_ranges[0] != key:
             self._last_ranges = (key, {})
         known = self._last_ranges[1]
-        bounds = [known.get((b, m)) or self._angle_range(st, instance, b, m) for b, m in enumerate(picks)]
         for b, m in enumerate(picks):
-            known[b, m] = bounds[b]
-        lo, hi = np.array(bounds).T
+            if (b, m) not in known:
+                known[b, m] = self._angle_range(st, instance, b, m)
+        lo, hi = np.array([known[b, m] for b, m in enumerate(picks)]).T
         return lo, hi
 
     @staticmethod
@@ -443,7 +442,7 @@ class ExactResolver:
         x[lay.z_slice] = fixed["z"]
         a_eq, a_in, g0, q = st.coefficient_values(x[st.fixed], theta, copy=False)  # used before the next
         # rows of modes that are off are dropped: kept in PIQP's pattern as 0 ≤ 1 (zero coefficients)
-        active, on, on_nz, const_on = st.pattern(fixed["z"])
+        on, on_nz, const_on = st.pattern(fixed["z"])
         b_eq = st.lb[st.eq_rows] - g0[st.eq_rows]
         h_l = np.where(on, st.lb[st.ineq_rows] - g0[st.ineq_rows], -np.inf)
         h_u = np.where(on, st.ub[st.ineq_rows] - g0[st.ineq_rows], 1.0)
@@ -455,12 +454,13 @@ class ExactResolver:
         residual = exact = np.inf
         if finite:
             x[st.free] = u
-            r = const_on
             gu = G @ u
             rows = max(
                 np.max(np.abs(A_eq @ u - b_eq), initial=0.0),
                 np.max(np.maximum(h_l - gu, gu - h_u), initial=0.0),
-                np.max(np.maximum(st.lb[r] - g0[r], g0[r] - st.ub[r]), initial=0.0),
+                np.max(
+                    np.maximum(st.lb[const_on] - g0[const_on], g0[const_on] - st.ub[const_on]), initial=0.0
+                ),
             )
             bounds = np.max(np.maximum(st.x_lb - u, u - st.x_ub), initial=0.0)
             residual = float(max(rows, bounds - self.settings.bound_slack))  # the QP's own rows and bounds
@@ -519,16 +519,12 @@ class ExactResolver:
 def clip_angle(theta: float, lo: float, hi: float) -> float:
     """The angle in [lo, hi] nearest to θ or to θ ± π: a rectangle is π-symmetric, so a book at
     θ = −π/2 is the one at π/2, and the mode decides which of the two its rows need."""
-    best, dist = lo, np.inf
-    for cand in (theta, theta - np.pi, theta + np.pi):
-        clipped = min(max(cand, lo), hi)
-        if abs(clipped - cand) < dist:
-            best, dist = clipped, abs(clipped - cand)
-    return best
+    return float(clip_angles(np.array([theta], dtype=float), np.array([lo]), np.array([hi]))[0])
 
 
 def clip_angles(theta: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """:func:`clip_angle` of each entry (the same picks: θ, θ − π, θ + π, the first nearest)."""
+    """:func:`clip_angle` of each entry: of θ, θ − π and θ + π clipped into [lo, hi], the first
+    that moves least."""
     cand = theta[:, None] + _HALF_TURNS
     clipped = np.minimum(np.maximum(cand, lo[:, None]), hi[:, None])
     pick = np.abs(clipped - cand).argmin(axis=1)
@@ -593,14 +589,12 @@ class AxisCandidates(NamedTuple):
     """:func:`separating_axes`' 16 candidate axes of each of P pairs (l, r), as (P, 16) index arrays
     in the order l's four edge normals, their negatives, r's, theirs: ``axis`` the flat edge index
     (4·book + edge) of the candidate's normal, ``low`` / ``high`` the books whose projections give
-    its gap min aᵀv_low − max aᵀv_high (r then l for a normal as it is, l then r negated), ``book``,
-    ``edge``, ``sign`` the book and edge the normal comes from and its orientation."""
+    its gap min aᵀv_low − max aᵀv_high (r then l for a normal as it is, l then r negated), ``sign``
+    the normal's orientation."""
 
     axis: np.ndarray
     low: np.ndarray
     high: np.ndarray
-    book: np.ndarray
-    edge: np.ndarray
     sign: np.ndarray
 
 
@@ -608,17 +602,12 @@ def axis_candidates(pairs: np.ndarray) -> AxisCandidates:
     """The :class:`AxisCandidates` of ``pairs`` ((P, 2) book indices, left then right)."""
     pairs = np.asarray(pairs)
     book = np.repeat(pairs, 8, axis=1)  # l eight times, then r
-    edge = np.broadcast_to(np.tile(np.arange(4), 4), book.shape)
+    edge = np.tile(np.arange(4), 4)
     sign = np.broadcast_to(np.repeat([1.0, -1.0, 1.0, -1.0], 4), book.shape)
     left, right = np.repeat(pairs[:, :1], 16, axis=1), np.repeat(pairs[:, 1:], 16, axis=1)
     plus = sign > 0
     return AxisCandidates(
-        (4 * book + edge).astype(np.intp),
-        np.where(plus, right, left),
-        np.where(plus, left, right),
-        book,
-        edge,
-        sign,
+        (4 * book + edge).astype(np.intp), np.where(plus, right, left), np.where(plus, left, right), sign
     )
 
 

@@ -468,8 +468,6 @@ class BookshelfModel:
 
     def objective(self, x: Any, theta: Any) -> Any:
         """f(x; Θ) of formulation.md §4 (px², constant dropped)."""
-        if isinstance(x, np.ndarray) and x.dtype == float and isinstance(theta, np.ndarray):
-            return self._objective_value(x, theta)
         lay, th = self.layout, _Theta(theta, self.n_books)
         f = 0.0
         for i in range(self.n_books):
@@ -477,31 +475,6 @@ class BookshelfModel:
             px, py, c = x[lay.book(i, "x")], x[lay.book(i, "y")], x[lay.book(i, "r00")]
             f = f + px * px - 2 * cx * px + py * py - 2 * cy * py + c * c - 2 * _cos(th.angle(i)) * c
         return f
-
-    def _objective_value(self, x: np.ndarray, theta: np.ndarray) -> np.float64:
-        """:meth:`objective` of numbers: the same operations in the same order, on Python floats
-        (IEEE doubles, as numpy's scalars), without a layout lookup per term."""
-        n = self.n_books
-        px, py, c = x[self._objective_index].reshape(3, n).tolist()
-        cx, cy = theta[0 : 5 * n : 5].tolist(), theta[1 : 5 * n : 5].tolist()
-        f = 0.0
-        for i, angle in enumerate(theta[2 : 5 * n : 5]):
-            cos = float(np.cos(angle))  # numpy's scalar cos, as _cos gives it
-            f = (
-                f
-                + px[i] * px[i]
-                - 2 * cx[i] * px[i]
-                + py[i] * py[i]
-                - 2 * cy[i] * py[i]
-                + c[i] * c[i]
-                - 2 * cos * c[i]
-            )
-        return np.float64(f)
-
-    @cached_property
-    def _objective_index(self) -> np.ndarray:
-        lay = self.layout
-        return np.array([lay.book(i, f) for f in ("x", "y", "r00") for i in range(self.n_books)])
 
     def objective_constant(self, theta: np.ndarray) -> float:
         """K(Θ): f + K is the true squared displacement."""

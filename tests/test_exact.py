@@ -265,9 +265,19 @@ def test_the_strongest_modes_are_the_layouts_ties_included(solved):
         np.testing.assert_array_equal(z, ref_z)
 
 
-def test_clip_angles_picks_what_clip_angle_picks_entry_by_entry():
-    """The vectorised clip (every body of a candidate at once) against the scalar one, ties and
-    half turns included: the same float, bit for bit."""
+def _clip_by_the_definition(theta: float, lo: float, hi: float) -> float:
+    """θ, θ − π, θ + π in turn, each clipped into [lo, hi]; the first that moves least wins."""
+    best, dist = lo, np.inf
+    for cand in (theta, theta - np.pi, theta + np.pi):
+        clipped = min(max(cand, lo), hi)
+        if abs(clipped - cand) < dist:
+            best, dist = clipped, abs(clipped - cand)
+    return best
+
+
+def test_clip_angles_picks_what_the_definition_picks_entry_by_entry():
+    """The vectorised clip (every body of a candidate at once) against the definition one angle at
+    a time, ties and half turns included: the same float, bit for bit; clip_angle is its one entry."""
     from solvers.exact import clip_angles
 
     rng = np.random.default_rng(3)
@@ -281,8 +291,9 @@ def test_clip_angles_picks_what_clip_angle_picks_entry_by_entry():
             for m in rng.choice(modes, 5)
         ]  # fmt: skip
         lo, hi = np.array(ranges).T
-        expected = [clip_angle(float(t), a, b) for t, a, b in zip(theta, lo, hi, strict=True)]
+        expected = [_clip_by_the_definition(float(t), a, b) for t, a, b in zip(theta, lo, hi, strict=True)]
         assert clip_angles(theta, lo, hi).tolist() == expected
+        assert [clip_angle(float(t), a, b) for t, a, b in zip(theta, lo, hi, strict=True)] == expected
 
 
 def test_the_kept_angle_ranges_follow_the_instance(solved):

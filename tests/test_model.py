@@ -191,9 +191,9 @@ def test_rows_flagged_bilinear_are_exactly_the_nonlinear_ones():
 
 
 @pytest.mark.parametrize("n_books", [2, 3, 5])
-def test_the_numeric_objective_is_the_generic_one_bit_for_bit(n_books):
-    """``objective`` of a float array takes a fast path: the same float as the generic path (the
-    one symbolic x takes), here fed the same numbers as a list."""
+def test_the_objective_of_an_array_is_that_of_the_same_numbers_as_a_list(n_books):
+    """``objective`` of a float array and of a list of the same numbers (as symbolic x arrives) is
+    the same float, bit for bit."""
     from bookshelf_env import GeneratorConfig, sample_instance
 
     rng = np.random.default_rng(n_books)
